@@ -1,0 +1,25 @@
+//! # fvpm-core
+//!
+//! The Finite Volume Particle Method (FVPM) with box (top-hat) kernels, for elasto-plastic
+//! solids. All physics and geometry of fvpm live here; the CLI (`fvpm-cli`) and the Python
+//! module (`fvpm-py`) are thin front ends over this public API.
+//!
+//! Units: SI throughout (m, kg, s, Pa, N), `f64`.
+//!
+//! Modules, one job each:
+//! - [`cloud`]: the particle cloud as a structure of arrays, and its axis-aligned boxes.
+//! - [`neighbours`]: all pairs of overlapping (or touching) boxes, as a symmetric CSR list.
+//! - [`geometry`]: exact particle volumes V_i, interaction vectors Γ_ij, β_ij and the
+//!   free-surface vectors B_i, by one sweep per box face (`docs/theory.md`).
+//! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
+
+pub mod cloud;
+pub mod error;
+pub mod geometry;
+pub mod material;
+pub mod neighbours;
+
+pub use cloud::{Boxes, Cloud};
+pub use error::GeometryError;
+pub use geometry::{box_geometry, Geometry, PairGeometry};
+pub use neighbours::Neighbours;

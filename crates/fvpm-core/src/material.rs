@@ -1,0 +1,1 @@
+//! Constitutive models as pure functions (to be implemented).

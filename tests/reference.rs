@@ -1,0 +1,1 @@
+//! Independent reference computations for the tests (brute force, no shared code with fvpm-core).
