@@ -73,11 +73,9 @@ impl Boxes {
         let n = x.len();
         self.lo.resize(n, [0.0; 3]);
         self.hi.resize(n, [0.0; 3]);
-        for i in 0..n {
-            for a in 0..3 {
-                self.lo[i][a] = x[i][a] - h[i];
-                self.hi[i][a] = x[i][a] + h[i];
-            }
+        for (((lo, hi), p), &hh) in self.lo.iter_mut().zip(self.hi.iter_mut()).zip(x).zip(h) {
+            *lo = [p[0] - hh, p[1] - hh, p[2] - hh];
+            *hi = [p[0] + hh, p[1] + hh, p[2] + hh];
         }
     }
 
