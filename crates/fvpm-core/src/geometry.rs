@@ -53,7 +53,7 @@ use rayon::prelude::*;
 
 use crate::cloud::{validate, Boxes};
 use crate::error::GeometryError;
-use crate::neighbours::Neighbours;
+use crate::neighbours::{self, Neighbours};
 
 /// Per-particle and per-CSR-entry geometry of a box cloud (SI units).
 ///
@@ -120,7 +120,7 @@ pub fn box_geometry(x: &[[f64; 3]], h: &[f64]) -> Result<PairGeometry, GeometryE
     validate(x, h)?;
     let boxes = Boxes::new(x, h);
     let active = vec![true; x.len()];
-    let nb = tmp_naive(&boxes.lo, &boxes.hi);
+    let nb = neighbours::build(&boxes.lo, &boxes.hi, &active, 0.0);
     let g = compute(&boxes, x, &active, &nb);
     Ok(to_pairs(&nb, &g))
 }
@@ -247,7 +247,7 @@ pub fn compute_into(
 }
 
 /// A box that covers part of the face being swept.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Cover {
     /// Entry of the swept particle's row naming this box.
     entry: usize,
@@ -274,6 +274,18 @@ struct FaceScratch {
     acc_m: Vec<i32>,
     acc_p: Vec<i32>,
     sat: Vec<f64>,
+    /// Footprint edges inside the face along the two in-plane axes, and their tags
+    /// 2·cover + (0 low | 1 high).
+    eb: Vec<f64>,
+    ed: Vec<f64>,
+    tb: Vec<u32>,
+    td: Vec<u32>,
+    /// Breakpoint index of each edge, and a work array for the ranking.
+    rank: Vec<u32>,
+    slot: Vec<f64>,
+    /// Widths of the cells along the second in-plane axis.
+    wd: Vec<f64>,
+    tables: Tables,
 }
 
 /// The output slices of one particle's CSR row.
@@ -347,6 +359,7 @@ struct FaceSums {
 /// rule over the cells. Leaves the covering boxes and the summed-area table of A/(σ⁻σ⁺)
 /// in the scratch.
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn sweep_face(
     j: usize,
     a: usize,
@@ -365,95 +378,107 @@ fn sweep_face(
     let (wjm, wjp) = if side > 0 { (1, 0) } else { (0, 1) };
     let (rb0, rb1, rd0, rd1) = (lo[j][b], hi[j][b], lo[j][d], hi[j][d]);
 
-    // 1. The boxes covering part of the face, classified by the §1.1 comparisons.
-    s.cover.clear();
-    s.xb.clear();
-    s.xd.clear();
-    s.xb.extend([rb0, rb1]);
-    s.xd.extend([rd0, rd1]);
-    for e in nb.row(j) {
+    // 1. The boxes covering part of the face, classified by the §1.1 comparisons
+    //    W⁻ = [lo < c ≤ hi], W⁺ = [lo ≤ c < hi], and their footprint edges strictly inside
+    //    the face. Written without branches (the outcome is unpredictable): every slot
+    //    is filled and the length advances only when the entry counts.
+    let row = nb.row(j);
+    let cap = row.len();
+    s.cover.resize(cap, Cover::default());
+    for v in [&mut s.eb, &mut s.ed] {
+        v.resize(2 * cap, 0.0);
+    }
+    for v in [&mut s.tb, &mut s.td] {
+        v.resize(2 * cap, 0);
+    }
+    let (mut nc, mut nbk, mut ndk) = (0usize, 0usize, 0usize);
+    let mut straddlers_only = true;
+    for e in row {
         let k = nb.index[e] as usize;
-        if !active[k] {
-            continue;
-        }
-        let (lk, hk) = (lo[k][a], hi[k][a]);
-        let (wm, wp) = if lk < c && c < hk {
-            (1, 1)
-        } else if hk == c {
-            (1, 0)
-        } else if lk == c {
-            (0, 1)
-        } else {
-            continue;
-        };
+        let (lka, hka) = (lo[k][a], hi[k][a]);
+        let wm = (lka < c) & (c <= hka);
+        let wp = (lka <= c) & (c < hka);
         // positive-area overlap of the footprints (edge contact carries no area)
-        if !(lo[k][b] < rb1 && hi[k][b] > rb0 && lo[k][d] < rd1 && hi[k][d] > rd0) {
-            continue;
-        }
-        if lo[k][b] > rb0 {
-            s.xb.push(lo[k][b]);
-        }
-        if hi[k][b] < rb1 {
-            s.xb.push(hi[k][b]);
-        }
-        if lo[k][d] > rd0 {
-            s.xd.push(lo[k][d]);
-        }
-        if hi[k][d] < rd1 {
-            s.xd.push(hi[k][d]);
-        }
-        s.cover.push(Cover {
+        let over = (lo[k][b] < rb1) & (hi[k][b] > rb0) & (lo[k][d] < rd1) & (hi[k][d] > rd0);
+        let keep = (wm | wp) & over & active[k];
+        let t = 2 * nc as u32;
+        s.cover[nc] = Cover {
             entry: e,
             k,
-            wm,
-            wp,
+            wm: i32::from(wm),
+            wp: i32::from(wp),
             b0: 0,
-            b1: 0,
+            b1: u32::MAX,
             d0: 0,
-            d1: 0,
-        });
+            d1: u32::MAX,
+        };
+        let inside = [
+            (lo[k][b], rb0 < lo[k][b], t, 0),
+            (hi[k][b], hi[k][b] < rb1, t + 1, 0),
+            (lo[k][d], rd0 < lo[k][d], t, 1),
+            (hi[k][d], hi[k][d] < rd1, t + 1, 1),
+        ];
+        for (v, ins, tag, axis) in inside {
+            let (vals, tags, n) = if axis == 0 {
+                (&mut s.eb, &mut s.tb, &mut nbk)
+            } else {
+                (&mut s.ed, &mut s.td, &mut ndk)
+            };
+            vals[*n] = v;
+            tags[*n] = tag;
+            *n += usize::from(ins & keep);
+        }
+        straddlers_only &= !keep | (wm & wp);
+        nc += usize::from(keep);
     }
-    s.xb.sort_unstable_by(f64::total_cmp);
-    s.xb.dedup();
-    s.xd.sort_unstable_by(f64::total_cmp);
-    s.xd.dedup();
-    let mb = s.xb.len() - 1;
-    let md = s.xd.len() - 1;
+    s.cover.truncate(nc);
+    let generic = straddlers_only;
+    // 2. Breakpoints (sorted, exact duplicates merged) and each footprint's index range.
+    let mb = breakpoints(&s.eb[..nbk], rb0, rb1, &mut s.xb, &mut s.rank, &mut s.slot);
+    for (i, &tag) in s.tb[..nbk].iter().enumerate() {
+        let cv = &mut s.cover[(tag >> 1) as usize];
+        if tag & 1 == 0 {
+            cv.b0 = s.rank[i];
+        } else {
+            cv.b1 = s.rank[i];
+        }
+    }
+    let md = breakpoints(&s.ed[..ndk], rd0, rd1, &mut s.xd, &mut s.rank, &mut s.slot);
+    for (i, &tag) in s.td[..ndk].iter().enumerate() {
+        let cv = &mut s.cover[(tag >> 1) as usize];
+        if tag & 1 == 0 {
+            cv.d0 = s.rank[i];
+        } else {
+            cv.d1 = s.rank[i];
+        }
+    }
     let stride = md + 1;
-
-    // 2. Footprints as index ranges, and 2-D difference arrays of σ⁻ and σ⁺.
     let size = (mb + 1) * stride;
+    for cv in s.cover.iter_mut() {
+        cv.b1 = cv.b1.min(mb as u32);
+        cv.d1 = cv.d1.min(md as u32);
+    }
+    // 2-D difference arrays: of the straddler count (generic case), or of σ⁻ and σ⁺
+    // without j (coincident faces present).
     s.dm.clear();
     s.dm.resize(size, 0);
-    s.dp.clear();
-    s.dp.resize(size, 0);
-    for cv in s.cover.iter_mut() {
-        let k = cv.k;
-        let b0 = if lo[k][b] > rb0 {
-            locate(&s.xb, lo[k][b])
+    if !generic {
+        s.dp.clear();
+        s.dp.resize(size, 0);
+    }
+    for cv in &s.cover {
+        let (b0, b1, d0, d1) = (
+            cv.b0 as usize,
+            cv.b1 as usize,
+            cv.d0 as usize,
+            cv.d1 as usize,
+        );
+        let targets: [(&mut Vec<i32>, i32); 2] = if generic {
+            [(&mut s.dm, 1), (&mut s.dp, 0)]
         } else {
-            0
+            [(&mut s.dm, cv.wm), (&mut s.dp, cv.wp)]
         };
-        let b1 = if hi[k][b] < rb1 {
-            locate(&s.xb, hi[k][b])
-        } else {
-            mb
-        };
-        let d0 = if lo[k][d] > rd0 {
-            locate(&s.xd, lo[k][d])
-        } else {
-            0
-        };
-        let d1 = if hi[k][d] < rd1 {
-            locate(&s.xd, hi[k][d])
-        } else {
-            md
-        };
-        cv.b0 = b0 as u32;
-        cv.b1 = b1 as u32;
-        cv.d0 = d0 as u32;
-        cv.d1 = d1 as u32;
-        for (diff, w) in [(&mut s.dm, cv.wm), (&mut s.dp, cv.wp)] {
+        for (diff, w) in targets {
             if w != 0 {
                 diff[b0 * stride + d0] += 1;
                 diff[b1 * stride + d0] -= 1;
@@ -463,59 +488,51 @@ fn sweep_face(
         }
     }
 
-    // 3. One pass over the cells: prefix sums give σ∓, then the plane rule per cell and
-    //    the summed-area table of w = A/(σ⁻σ⁺).
+    // 3. One pass over the cells: prefix sums give the counts, then the plane rule per
+    //    cell and the summed-area table of w = A/(σ⁻σ⁺). Reciprocals come from tables
+    //    with 1/0 := 0, which drops the σ = 0 terms of V1 and G1 without a branch.
+    s.tables.ensure(s.cover.len() + 2);
+    s.wd.clear();
+    s.wd.extend(s.xd.windows(2).map(|w| w[1] - w[0]));
     s.acc_m.clear();
     s.acc_m.resize(md, 0);
-    s.acc_p.clear();
-    s.acc_p.resize(md, 0);
     s.sat.clear();
     s.sat.resize(size, 0.0);
     let arm = c - x[j][a];
-    let dwj = f64::from(wjp - wjm);
-    let fjm = f64::from(wjm);
-    let fjp = f64::from(wjp);
-    let mut own = 0.0;
-    let mut bnd = 0.0;
-    let mut exposed = 0.0;
-    for ib in 0..mb {
-        let wb = s.xb[ib + 1] - s.xb[ib];
-        let mut run_m = 0;
-        let mut run_p = 0;
-        let mut run_w = 0.0;
-        for id in 0..md {
-            run_m += s.dm[ib * stride + id];
-            run_p += s.dp[ib * stride + id];
-            s.acc_m[id] += run_m;
-            s.acc_p[id] += run_p;
-            let sm = s.acc_m[id] + wjm;
-            let sp = s.acc_p[id] + wjp;
-            let area = wb * (s.xd[id + 1] - s.xd[id]);
-            let mut w = 0.0;
-            if sm > 0 && sp > 0 {
-                let (fm, fp) = (f64::from(sm), f64::from(sp));
-                w = area / (fm * fp);
-                // V1 for j, less what the coincident faces' G1 moments will add for j:
-                // A(c − x_j)[W_j⁻/σ⁻ − W_j⁺/σ⁺ − ½(Δσ − ΔW_j)/(σ⁻σ⁺)]
-                let others = f64::from((sp - sm) - (wjp - wjm));
-                own += arm * (area * (fjm / fm - fjp / fp) - 0.5 * others * w);
-            } else if sp == 0 {
-                // exposed above: B1 with σ⁺ = 0 (here W_j⁻ = 1)
-                let t = area * fjm / f64::from(sm);
-                own += arm * t;
-                bnd += t;
-                exposed += t;
-            } else {
-                // exposed below: σ⁻ = 0 (here W_j⁺ = 1)
-                let t = area * fjp / f64::from(sp);
-                own -= arm * t;
-                bnd -= t;
-                exposed += t;
-            }
-            run_w += w;
-            s.sat[(ib + 1) * stride + id + 1] = s.sat[ib * stride + id + 1] + run_w;
-        }
-    }
+    let dwj = wjp - wjm;
+    let sums = if generic {
+        cells_generic(
+            &s.xb,
+            &s.wd,
+            &s.dm,
+            &mut s.acc_m,
+            &mut s.sat,
+            &s.tables,
+            stride,
+        )
+    } else {
+        s.acc_p.clear();
+        s.acc_p.resize(md, 0);
+        cells_coincident(
+            &s.xb,
+            &s.wd,
+            &s.dm,
+            &s.dp,
+            &mut s.acc_m,
+            &mut s.acc_p,
+            &mut s.sat,
+            &s.tables,
+            stride,
+            wjm,
+            wjp,
+        )
+    };
+    // the generic sums are for j's high face; its low face mirrors them (σ⁻ ↔ σ⁺)
+    let sgn = if generic { f64::from(-dwj) } else { 1.0 };
+    let own = arm * sgn * sums.own;
+    let bnd = sgn * sums.boundary;
+    let exposed = sums.exposed;
+    let dwj = f64::from(dwj);
     FaceSums {
         plane: c,
         dw_j: dwj,
@@ -525,10 +542,196 @@ fn sweep_face(
     }
 }
 
-/// Index of a value known to be one of the sorted, deduplicated breakpoints.
-#[inline]
-fn locate(xs: &[f64], v: f64) -> usize {
-    xs.partition_point(|&t| t < v)
+/// Sums over the cells of one face, before the factors (c − x_j^a) and the side's sign.
+struct CellSums {
+    own: f64,
+    boundary: f64,
+    exposed: f64,
+}
+
+/// Reciprocal tables indexed by kernel counts.
+#[derive(Default)]
+struct Tables {
+    /// inv[k] = 1/k, inv[0] = 0.
+    inv: Vec<f64>,
+    /// pair[k] = 1/(k(k+1)), pair[0] = 0: A/(σ⁻σ⁺) for k straddlers on a single face.
+    pair: Vec<f64>,
+    /// one[k] = 1/(k+1): ψ_j on j's side of a single face with k straddlers.
+    one: Vec<f64>,
+    /// exposed[k] = 1 if k = 0 (no straddler: the face is on the free surface).
+    exposed: Vec<f64>,
+}
+
+impl Tables {
+    fn ensure(&mut self, n: usize) {
+        while self.inv.len() < n {
+            let k = self.inv.len() as f64;
+            self.inv.push(if k == 0.0 { 0.0 } else { 1.0 / k });
+            self.pair
+                .push(if k == 0.0 { 0.0 } else { 1.0 / (k * (k + 1.0)) });
+            self.one.push(1.0 / (k + 1.0));
+            self.exposed.push(if k == 0.0 { 1.0 } else { 0.0 });
+        }
+    }
+}
+
+/// The cells of a face covered only by straddlers besides j (generic case): with k
+/// straddlers σ = k + 1 on j's side and k on the other, so G1 is A/(k(k+1)) (seed eq. 9)
+/// and V1 is A/(k+1) (× the arm); computed for the high face, mirrored for the low face.
+#[inline(never)]
+fn cells_generic(
+    xb: &[f64],
+    wd: &[f64],
+    diff: &[i32],
+    acc: &mut [i32],
+    sat: &mut [f64],
+    t: &Tables,
+    stride: usize,
+) -> CellSums {
+    let md = wd.len();
+    let mb = xb.len() - 1;
+    let (mut own, mut exposed) = (0.0, 0.0);
+    let acc = &mut acc[..md];
+    for ib in 0..mb {
+        let wb = xb[ib + 1] - xb[ib];
+        let drow = &diff[ib * stride..ib * stride + md];
+        let (head, tail) = sat.split_at_mut((ib + 1) * stride);
+        let prev = &head[ib * stride + 1..ib * stride + 1 + md];
+        let cur = &mut tail[1..1 + md];
+        let mut run = 0i32;
+        let mut run_w = 0.0;
+        let (mut row_own, mut row_exp) = (0.0, 0.0);
+        for id in 0..md {
+            run += drow[id];
+            acc[id] += run;
+            let k = acc[id] as usize;
+            run_w += wd[id] * t.pair[k];
+            row_own += wd[id] * t.one[k];
+            row_exp += wd[id] * t.exposed[k];
+            cur[id] = prev[id] + wb * run_w;
+        }
+        own += wb * row_own;
+        exposed += wb * row_exp;
+    }
+    CellSums {
+        own,
+        boundary: exposed,
+        exposed,
+    }
+}
+
+/// The cells of a face on which other faces lie in the same plane: the full plane rule.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn cells_coincident(
+    xb: &[f64],
+    wd: &[f64],
+    dm: &[i32],
+    dp: &[i32],
+    acc_m: &mut [i32],
+    acc_p: &mut [i32],
+    sat: &mut [f64],
+    t: &Tables,
+    stride: usize,
+    wjm: i32,
+    wjp: i32,
+) -> CellSums {
+    let md = wd.len();
+    let mb = xb.len() - 1;
+    let dwj = wjp - wjm;
+    let (fjm, fjp) = (f64::from(wjm), f64::from(wjp));
+    let (mut own, mut bnd, mut exposed) = (0.0, 0.0, 0.0);
+    let acc_m = &mut acc_m[..md];
+    let acc_p = &mut acc_p[..md];
+    for ib in 0..mb {
+        let wb = xb[ib + 1] - xb[ib];
+        let drm = &dm[ib * stride..ib * stride + md];
+        let drp = &dp[ib * stride..ib * stride + md];
+        let (head, tail) = sat.split_at_mut((ib + 1) * stride);
+        let prev = &head[ib * stride + 1..ib * stride + 1 + md];
+        let cur = &mut tail[1..1 + md];
+        let (mut run_m, mut run_p) = (0i32, 0i32);
+        let mut run_w = 0.0;
+        let (mut row_own, mut row_bnd, mut row_exp) = (0.0, 0.0, 0.0);
+        for id in 0..md {
+            run_m += drm[id];
+            run_p += drp[id];
+            acc_m[id] += run_m;
+            acc_p[id] += run_p;
+            let sm = acc_m[id] + wjm;
+            let sp = acc_p[id] + wjp;
+            let ism = t.inv[sm as usize];
+            let isp = t.inv[sp as usize];
+            // cell area = wb·wd[id]; the factor wb is applied once per row
+            let w = wd[id] * ism * isp;
+            // V1 for j, less what the coincident faces' G1 moments add for j:
+            // A[W_j⁻/σ⁻ − W_j⁺/σ⁺ − ½(Δσ − ΔW_j)/(σ⁻σ⁺)]  (× (c − x_j^a) by the caller)
+            let others = f64::from((sp - sm) - dwj);
+            row_own += wd[id] * (fjm * ism - fjp * isp) - 0.5 * others * w;
+            if sp == 0 {
+                // exposed above (B1 with σ⁺ = 0; here W_j⁻ = 1)
+                row_bnd += wd[id] * ism;
+                row_exp += wd[id] * ism;
+            } else if sm == 0 {
+                // exposed below (σ⁻ = 0; here W_j⁺ = 1)
+                row_bnd -= wd[id] * isp;
+                row_exp += wd[id] * isp;
+            }
+            run_w += w;
+            cur[id] = prev[id] + wb * run_w;
+        }
+        own += wb * row_own;
+        bnd += wb * row_bnd;
+        exposed += wb * row_exp;
+    }
+    CellSums {
+        own,
+        boundary: bnd,
+        exposed,
+    }
+}
+
+/// Merge the footprint edges strictly inside (r0, r1) into the sorted breakpoint list
+/// `xs` = [r0, distinct edges ascending, r1], exact duplicates merged, and set `rank[i]` to
+/// the breakpoint index of edge i. Returns the number of cells.
+///
+/// Ranking by counting (rank = number of smaller edges) costs n² branch-free comparisons,
+/// which for the few tens of edges of a face beats a sort with unpredictable branches.
+fn breakpoints(
+    vals: &[f64],
+    r0: f64,
+    r1: f64,
+    xs: &mut Vec<f64>,
+    rank: &mut Vec<u32>,
+    slot: &mut Vec<f64>,
+) -> usize {
+    let n = vals.len();
+    rank.clear();
+    rank.extend(
+        vals.iter()
+            .map(|&v| vals.iter().map(|&u| u32::from(u < v)).sum::<u32>()),
+    );
+    // equal edges share a rank; the ranks of distinct values are the occupied slots
+    slot.clear();
+    slot.resize(n, f64::NAN);
+    for (i, &r) in rank.iter().enumerate() {
+        slot[r as usize] = vals[i];
+    }
+    xs.clear();
+    xs.push(r0);
+    // dense index of each occupied slot (r0 is breakpoint 0)
+    for sl in slot.iter_mut() {
+        if !sl.is_nan() {
+            xs.push(*sl);
+            // reuse the slot to hold the breakpoint index of its value
+            *sl = (xs.len() - 1) as f64;
+        }
+    }
+    for r in rank.iter_mut() {
+        *r = slot[*r as usize] as u32;
+    }
+    xs.push(r1);
+    xs.len() - 1
 }
 
 /// Sum of the table's cells over [b0, b1) × [d0, d1).
@@ -536,34 +739,4 @@ fn locate(xs: &[f64], v: f64) -> usize {
 fn sat_query(sat: &[f64], stride: usize, b0: u32, b1: u32, d0: u32, d1: u32) -> f64 {
     let (b0, b1, d0, d1) = (b0 as usize, b1 as usize, d0 as usize, d1 as usize);
     sat[b1 * stride + d1] - sat[b0 * stride + d1] - sat[b1 * stride + d0] + sat[b0 * stride + d0]
-}
-
-// TEMPORARY until neighbours::build lands.
-fn tmp_naive(lo: &[[f64; 3]], hi: &[[f64; 3]]) -> Neighbours {
-    let n = lo.len();
-    let mut rows = vec![Vec::new(); n];
-    for i in 0..n {
-        for j in 0..n {
-            if i != j && (0..3).all(|a| lo[i][a] <= hi[j][a] && lo[j][a] <= hi[i][a]) {
-                rows[i].push(j as u32);
-            }
-        }
-    }
-    let mut nb = Neighbours {
-        offsets: vec![0],
-        ..Default::default()
-    };
-    for r in &rows {
-        nb.index.extend(r);
-        nb.offsets.push(nb.index.len());
-    }
-    for p in 0..n {
-        for e in nb.row(p) {
-            let q = nb.index[e] as usize;
-            let r = nb.row(q);
-            let f = r.start + nb.index[r].partition_point(|&t| (t as usize) < p);
-            nb.rev.push(f as u32);
-        }
-    }
-    nb
 }
