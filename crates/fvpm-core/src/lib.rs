@@ -22,4 +22,5 @@ pub mod neighbours;
 pub use cloud::{Boxes, Cloud};
 pub use error::GeometryError;
 pub use geometry::{box_geometry, Geometry, PairGeometry};
+pub use material::{Material, MaterialError};
 pub use neighbours::Neighbours;
