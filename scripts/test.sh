@@ -1,0 +1,81 @@
+#!/usr/bin/env bash
+# Runs every test of fvpm: the one command for newcomers and for CI.
+#
+#   bash scripts/test.sh
+#
+# Needs only Rust (cargo), Python >= 3.11 with pip and venv, and a C toolchain; everything
+# else comes from crates.io and PyPI. Works from any directory.
+#
+# 1. Rust: `cargo test --workspace` (unit, integration and doc tests).
+# 2. Python: a private virtual environment in target/py-test-venv (created once, reused),
+#    with maturin, numpy, pytest and mypy from PyPI; the extension is built as a wheel with
+#    `maturin build` (cargo's dev profile, so it reuses the workspace's target/ cache) and
+#    installed into that venv; then `python -m pytest crates/fvpm-py/tests` runs there, and
+#    `mypy.stubtest` checks the .pyi stubs against the compiled module.
+#
+# Environment: PYTHON picks the interpreter that creates the venv (default python3).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+section() {
+    printf '\n==== %s ====\n' "$*"
+}
+
+START=$SECONDS
+
+section "Rust: cargo test --workspace"
+cargo test --workspace
+
+section "Python: virtual environment (target/py-test-venv)"
+VENV="$ROOT/target/py-test-venv"
+VPY="$VENV/bin/python"
+if [ -x "$VPY" ] && "$VPY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' 2>/dev/null; then
+    echo "reusing $VENV"
+else
+    rm -rf "$VENV"
+    "${PYTHON:-python3}" -m venv "$VENV"
+    echo "created $VENV"
+fi
+"$VPY" -m pip install --quiet --disable-pip-version-check \
+    "maturin>=1.16,<2" "numpy>=1.26,<3" "pytest>=8,<10" "mypy>=1.10,<3"
+"$VPY" -m pip --disable-pip-version-check list 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy) '
+
+section "Python: build and install the fvpm wheel (maturin)"
+WHEELS="$ROOT/target/py-test-wheels"
+rm -rf "$WHEELS"
+"$VENV/bin/maturin" build \
+    --manifest-path crates/fvpm-py/Cargo.toml \
+    --interpreter "$VPY" \
+    --out "$WHEELS"
+"$VPY" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps \
+    "$WHEELS"/fvpm-*.whl
+
+# Everything below runs the venv's Python only: no PYTHONPATH, no user site-packages, no
+# current directory on sys.path, caches under target/ (not in the source tree).
+unset PYTHONPATH PYTHONHOME
+export PYTHONNOUSERSITE=1 PYTHONSAFEPATH=1
+export PYTHONPYCACHEPREFIX="$ROOT/target/py-test-pycache"
+
+# The package must be the one just installed into the venv, never a global or source copy.
+"$VPY" - <<'EOF'
+import sys
+import fvpm
+import fvpm._fvpm
+
+where = fvpm._fvpm.__file__
+if not where.startswith(sys.prefix + "/"):
+    sys.exit(f"fvpm was imported from {where}, outside the test venv {sys.prefix}")
+print(f"fvpm {fvpm.__version__} from {where}")
+EOF
+
+section "Python: pytest crates/fvpm-py/tests"
+"$VPY" -m pytest crates/fvpm-py/tests -q -p no:cacheprovider
+
+section "Python: type stubs (mypy.stubtest fvpm)"
+# stubtest writes ./.mypy_cache whatever MYPY_CACHE_DIR says: run it from a folder in target/
+mkdir -p "$ROOT/target/py-test-stubtest"
+(cd "$ROOT/target/py-test-stubtest" && "$VPY" -m mypy.stubtest fvpm)
+
+section "All tests passed ($((SECONDS - START)) s)"
