@@ -48,6 +48,16 @@
 //! σ∓ come from 2-D difference arrays, and a summed-area table of A/(σ⁻σ⁺) answers each
 //! covering box's Γ in O(1): O(n + M_b M_d) per face, with n neighbours and M ≤ 2n + 2
 //! breakpoints per in-plane axis.
+//!
+//! Implementation notes (see `docs/performance.md`, "Geometry"): the active neighbours of
+//! a particle are gathered once into contiguous per-axis arrays shared by its six faces;
+//! the footprint-overlap test per in-plane axis is computed once (it is the same for the
+//! ±a faces), and the edges strictly inside the particle's range are sorted once per axis
+//! (an integer sort of order-preserving keys, then an insertion pass on the values), so a
+//! face only walks that list to pick its covers' edges and merge duplicates. The cell
+//! pass handles two rows at a time (independent running sums). None of this changes a
+//! single comparison or the order of any floating-point sum: the results are
+//! bit-identical to the straightforward per-face version.
 
 use rayon::prelude::*;
 
@@ -249,10 +259,8 @@ pub fn compute_into(
 /// A box that covers part of the face being swept.
 #[derive(Debug, Clone, Copy, Default)]
 struct Cover {
-    /// Entry of the swept particle's row naming this box.
-    entry: usize,
-    /// Particle index.
-    k: usize,
+    /// Index of the box in the particle's local neighbour arrays ([`Local`]).
+    i: u32,
     /// One-sided kernel values just below and just above the plane (0 or 1).
     wm: i32,
     wp: i32,
@@ -263,26 +271,160 @@ struct Cover {
     d1: u32,
 }
 
+/// The active neighbours of the swept particle, gathered once per particle into
+/// contiguous arrays (structure of arrays, in row order) and shared by its six faces.
+#[derive(Default)]
+struct Local {
+    /// lo, hi and centre of each neighbour, per axis.
+    lo: [Vec<f64>; 3],
+    hi: [Vec<f64>; 3],
+    x: [Vec<f64>; 3],
+    /// Entry of the swept particle's row naming the neighbour, relative to the row start.
+    slot: Vec<u32>,
+    /// Particle index of the neighbour.
+    k: Vec<u32>,
+    /// `ov[b][i]`: the neighbour's range on axis b overlaps the particle's with positive
+    /// length (`lo < hi_j` and `hi > lo_j`); the footprint test of a face of axis a is
+    /// `ov[b] & ov[d]`, the same for both faces of the axis.
+    ov: [Vec<bool>; 3],
+    /// Work array for the sort: the sort keys of the inside edges of one axis.
+    keys: Vec<u64>,
+    /// The edge values by tag.
+    vals: Vec<f64>,
+    /// The inside edges of each axis, sorted by value, as (value, 2i + (0 low | 1 high)).
+    sorted: [Vec<(f64, u32)>; 3],
+    /// `group[b][t]`: the number of distinct values before `sorted[b][t].0`, so equal
+    /// edges share a group.
+    group: [Vec<u32>; 3],
+    /// Γ (component per axis) and volume moment accumulated for each neighbour.
+    gamma: Vec<[f64; 3]>,
+    moment: Vec<f64>,
+}
+
+impl Local {
+    /// Gather the active neighbours of particle j and sort their inside edges per axis.
+    fn gather(
+        &mut self,
+        j: usize,
+        boxes: &Boxes,
+        x: &[[f64; 3]],
+        active: &[bool],
+        nb: &Neighbours,
+    ) {
+        let (lo, hi) = (&boxes.lo, &boxes.hi);
+        let row = nb.row(j);
+        let row0 = row.start;
+        self.slot.clear();
+        self.k.clear();
+        for e in row {
+            let k = nb.index[e];
+            self.slot.push((e - row0) as u32);
+            self.k.push(k);
+            // inactive neighbours are dropped: the slot is overwritten by the next one
+            let drop = usize::from(!active[k as usize]);
+            self.slot.truncate(self.slot.len() - drop);
+            self.k.truncate(self.k.len() - drop);
+        }
+        for a in 0..3 {
+            let ks = &self.k;
+            self.lo[a].clear();
+            self.lo[a].extend(ks.iter().map(|&k| lo[k as usize][a]));
+            self.hi[a].clear();
+            self.hi[a].extend(ks.iter().map(|&k| hi[k as usize][a]));
+            self.x[a].clear();
+            self.x[a].extend(ks.iter().map(|&k| x[k as usize][a]));
+        }
+        let n = self.slot.len();
+        self.gamma.clear();
+        self.gamma.resize(n, [0.0; 3]);
+        self.moment.clear();
+        self.moment.resize(n, 0.0);
+        for b in 0..3 {
+            let (r0, r1) = (lo[j][b], hi[j][b]);
+            let (l, h) = (&self.lo[b], &self.hi[b]);
+            let ov = &mut self.ov[b];
+            ov.clear();
+            ov.extend(l.iter().zip(h).map(|(&l, &h)| (l < r1) & (h > r0)));
+            // the inside edges, sorted by an integer key: the value's order-preserving
+            // bits with the lowest few replaced by the tag (a branch-free sort of u64), then
+            // an insertion sort by the values themselves fixes the order of values that
+            // differ only in the lowest bits (few moves, predictable branches)
+            let tag_bits = usize::BITS - (2 * n).leading_zeros();
+            let mask = (1u64 << tag_bits) - 1;
+            let keys = &mut self.keys;
+            keys.clear();
+            keys.resize(2 * n, 0);
+            let vals = &mut self.vals;
+            vals.clear();
+            vals.resize(2 * n, 0.0);
+            let mut m = 0;
+            for i in 0..n {
+                for (t, v) in [(2 * i, l[i]), (2 * i + 1, h[i])] {
+                    vals[t] = v;
+                    let bits = v.to_bits();
+                    let flip = (((bits as i64) >> 63) as u64) | (1 << 63);
+                    keys[m] = ((bits ^ flip) & !mask) | t as u64;
+                    m += usize::from((r0 < v) & (v < r1));
+                }
+            }
+            keys.truncate(m);
+            keys.sort_unstable();
+            let sorted = &mut self.sorted[b];
+            sorted.clear();
+            sorted.extend(keys.iter().map(|&key| {
+                let t = (key & mask) as usize;
+                (vals[t], t as u32)
+            }));
+            sort_edges(sorted);
+            let group = &mut self.group[b];
+            group.clear();
+            let mut g = 0u32;
+            let mut last = r0;
+            for &(v, _) in sorted.iter() {
+                g += u32::from(v != last);
+                last = v;
+                group.push(g);
+            }
+        }
+    }
+}
+
+/// Sort edges by value (there are no NaNs; the order among equal values does not matter,
+/// they become one breakpoint). Insertion sort, for nearly sorted input.
+fn sort_edges(v: &mut [(f64, u32)]) {
+    for i in 1..v.len() {
+        let cur = v[i];
+        if v[i - 1].0 > cur.0 {
+            let mut k = i;
+            while k > 0 && v[k - 1].0 > cur.0 {
+                v[k] = v[k - 1];
+                k -= 1;
+            }
+            v[k] = cur;
+        }
+    }
+}
+
 /// Reusable buffers for the face sweeps of one thread.
 #[derive(Default)]
 struct FaceScratch {
+    local: Local,
     cover: Vec<Cover>,
+    /// Per neighbour: covers part of the face being swept.
+    keep: Vec<bool>,
     xb: Vec<f64>,
     xd: Vec<f64>,
+    /// Breakpoint index of each edge (by tag 2i + side) per in-plane axis. The edges
+    /// outside the particle's range keep the defaults 0 (low) and `u32::MAX` (high,
+    /// clipped to the last breakpoint), set once per particle.
+    rank: [Vec<u32>; 3],
+    /// 2-D difference arrays; kept all zero between faces (only the entries a face sets
+    /// are cleared afterwards).
     dm: Vec<i32>,
     dp: Vec<i32>,
     acc_m: Vec<i32>,
     acc_p: Vec<i32>,
     sat: Vec<f64>,
-    /// Footprint edges inside the face along the two in-plane axes, and their tags
-    /// 2·cover + (0 low | 1 high).
-    eb: Vec<f64>,
-    ed: Vec<f64>,
-    tb: Vec<u32>,
-    td: Vec<u32>,
-    /// Breakpoint index of each edge, and a work array for the ranking.
-    rank: Vec<u32>,
-    slot: Vec<f64>,
     /// Widths of the cells along the second in-plane axis.
     wd: Vec<f64>,
     tables: Tables,
@@ -314,29 +456,42 @@ fn sweep_particle(
     if !active[j] {
         return (0.0, [0.0; 3], 0.0);
     }
+    s.local.gather(j, boxes, x, active, nb);
+    for r in s.rank.iter_mut() {
+        r.clear();
+        r.resize(2 * s.local.slot.len(), 0);
+        for p in r.chunks_exact_mut(2) {
+            p[1] = u32::MAX;
+        }
+    }
     let mut own = 0.0;
     let mut bvec = [0.0; 3];
     let mut exposed = 0.0;
-    let row0 = nb.offsets[j];
-    for a in 0..3 {
+    for (a, bv) in bvec.iter_mut().enumerate() {
         for side in [-1i32, 1] {
-            let f = sweep_face(j, a, side, boxes, x, active, nb, s);
-            own += f.own;
-            bvec[a] += f.boundary;
+            let f = sweep_face(j, a, side, boxes, x, s);
+            *bv += f.boundary;
             exposed += f.exposed;
             // Γ of each covering box (G1) and its volume moment.
             let c = f.plane;
             let dwj = f.dw_j;
+            let loc = &mut s.local;
+            own += f.own;
             let stride = s.xd.len();
             for cv in &s.cover {
                 let q = sat_query(&s.sat, stride, cv.b0, cv.b1, cv.d0, cv.d1);
                 // ½(W_k⁻ + W_k⁺)(W_j⁺ − W_j⁻) Σ A/(σ⁻σ⁺), along e = +e_a  (G1)
                 let gk = 0.5 * f64::from(cv.wm + cv.wp) * dwj * q;
-                let slot = cv.entry - row0;
-                out.gamma[slot][a] += gk;
-                out.moment[slot] += gk * (c - x[cv.k][a]);
+                let i = cv.i as usize;
+                loc.gamma[i][a] += gk;
+                loc.moment[i] += gk * (c - loc.x[a][i]);
             }
         }
+    }
+    let loc = &s.local;
+    for (i, &sl) in loc.slot.iter().enumerate() {
+        out.gamma[sl as usize] = loc.gamma[i];
+        out.moment[sl as usize] = loc.moment[i];
     }
     (own, bvec, exposed)
 }
@@ -355,10 +510,136 @@ struct FaceSums {
     exposed: f64,
 }
 
+/// The breakpoints of one in-plane axis of a face: walk the particle's sorted inside
+/// edges, keep those of covering boxes, merge exact duplicates (edges of one group).
+/// `xs` becomes [r0, distinct kept edges ascending, r1] and `rank[tag]` the breakpoint
+/// index of each kept edge. Returns the number of cells. Branch-free, with integer
+/// selects only: whether an edge counts is unpredictable.
+fn breakpoints(
+    sorted: &[(f64, u32)],
+    group: &[u32],
+    keep: &[bool],
+    r0: f64,
+    r1: f64,
+    xs: &mut Vec<f64>,
+    rank: &mut [u32],
+) -> usize {
+    xs.clear();
+    xs.resize(sorted.len() + 2, r0);
+    let mut m = 0usize;
+    // groups start at 1, so the first kept edge always opens a breakpoint
+    let mut last = 0u32;
+    for (&(v, tag), &g) in sorted.iter().zip(group) {
+        let kept = keep[(tag >> 1) as usize];
+        let new = kept & (g != last);
+        xs[m + 1] = v;
+        m += usize::from(new);
+        last = if kept { g } else { last };
+        rank[tag as usize] = m as u32;
+    }
+    xs[m + 1] = r1;
+    xs.truncate(m + 2);
+    m + 1
+}
+
+/// Classify the neighbours for the face on plane c of axis a by the §1.1 comparisons
+/// W⁻ = [lo < c ≤ hi], W⁺ = [lo ≤ c < hi], with a positive-area footprint overlap (edge
+/// contact carries no area). Sets `keep[i]` and lists the covering boxes in `cover`;
+/// returns their number and whether they are all straddlers (the generic case). Written
+/// without branches (the outcome is unpredictable): every slot is filled and the length
+/// advances only when it counts.
+fn classify(
+    la: &[f64],
+    ha: &[f64],
+    ovb: &[bool],
+    ovd: &[bool],
+    c: f64,
+    keep: &mut [bool],
+    cover: &mut [Cover],
+) -> (usize, bool) {
+    let n = keep.len();
+    let (la, ha, ovb, ovd, cover) = (&la[..n], &ha[..n], &ovb[..n], &ovd[..n], &mut cover[..n]);
+    let mut nc = 0usize;
+    let mut straddlers_only = true;
+    for i in 0..n {
+        let (lka, hka) = (la[i], ha[i]);
+        let wm = (lka < c) & (c <= hka);
+        let wp = (lka <= c) & (c < hka);
+        let k = (wm | wp) & ovb[i] & ovd[i];
+        keep[i] = k;
+        cover[nc] = Cover {
+            i: i as u32,
+            wm: i32::from(wm),
+            wp: i32::from(wp),
+            ..Cover::default()
+        };
+        straddlers_only &= !k | (wm & wp);
+        nc += usize::from(k);
+    }
+    (nc, straddlers_only)
+}
+
+/// Each cover's index range on the face's grid, from the ranks of its edges (the
+/// defaults 0 and `u32::MAX` for edges outside the face, clipped to the last breakpoint).
+fn cover_ranges(cover: &mut [Cover], rank_b: &[u32], rank_d: &[u32], mb: u32, md: u32) {
+    for cv in cover.iter_mut() {
+        let t = 2 * cv.i as usize;
+        cv.b0 = rank_b[t];
+        cv.b1 = rank_b[t + 1].min(mb);
+        cv.d0 = rank_d[t];
+        cv.d1 = rank_d[t + 1].min(md);
+    }
+}
+
+/// Add the covers' footprints to the difference arrays: every cover to `dm` (GENERIC,
+/// the straddler count), or W⁻ to `dm` and W⁺ to `dp`.
+fn scatter_diff<const GENERIC: bool>(
+    cover: &[Cover],
+    dm: &mut [i32],
+    dp: &mut [i32],
+    stride: usize,
+) {
+    for cv in cover {
+        let (b0, b1, d0, d1) = (
+            cv.b0 as usize * stride,
+            cv.b1 as usize * stride,
+            cv.d0 as usize,
+            cv.d1 as usize,
+        );
+        let wm = if GENERIC { 1 } else { cv.wm };
+        dm[b0 + d0] += wm;
+        dm[b1 + d0] -= wm;
+        dm[b0 + d1] -= wm;
+        dm[b1 + d1] += wm;
+        if !GENERIC {
+            let wp = cv.wp;
+            dp[b0 + d0] += wp;
+            dp[b1 + d0] -= wp;
+            dp[b0 + d1] -= wp;
+            dp[b1 + d1] += wp;
+        }
+    }
+}
+
+/// Reset the entries [`scatter_diff`] set.
+fn clear_diff(cover: &[Cover], diff: &mut [i32], stride: usize) {
+    for cv in cover {
+        let (b0, b1, d0, d1) = (
+            cv.b0 as usize * stride,
+            cv.b1 as usize * stride,
+            cv.d0 as usize,
+            cv.d1 as usize,
+        );
+        diff[b0 + d0] = 0;
+        diff[b1 + d0] = 0;
+        diff[b0 + d1] = 0;
+        diff[b1 + d1] = 0;
+    }
+}
+
 /// Partition face (a, side) of box j by the boxes covering it and accumulate the plane
 /// rule over the cells. Leaves the covering boxes and the summed-area table of A/(σ⁻σ⁺)
 /// in the scratch.
-#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn sweep_face(
     j: usize,
@@ -366,8 +647,6 @@ fn sweep_face(
     side: i32,
     boxes: &Boxes,
     x: &[[f64; 3]],
-    active: &[bool],
-    nb: &Neighbours,
     s: &mut FaceScratch,
 ) -> FaceSums {
     let (lo, hi) = (&boxes.lo, &boxes.hi);
@@ -377,129 +656,85 @@ fn sweep_face(
     // One-sided values of j itself: its high face has j below, its low face j above.
     let (wjm, wjp) = if side > 0 { (1, 0) } else { (0, 1) };
     let (rb0, rb1, rd0, rd1) = (lo[j][b], hi[j][b], lo[j][d], hi[j][d]);
+    let loc = &s.local;
+    let n = loc.slot.len();
 
     // 1. The boxes covering part of the face, classified by the §1.1 comparisons
-    //    W⁻ = [lo < c ≤ hi], W⁺ = [lo ≤ c < hi], and their footprint edges strictly inside
-    //    the face. Written without branches (the outcome is unpredictable): every slot
-    //    is filled and the length advances only when the entry counts.
-    let row = nb.row(j);
-    let cap = row.len();
-    s.cover.resize(cap, Cover::default());
-    for v in [&mut s.eb, &mut s.ed] {
-        v.resize(2 * cap, 0.0);
-    }
-    for v in [&mut s.tb, &mut s.td] {
-        v.resize(2 * cap, 0);
-    }
-    let (mut nc, mut nbk, mut ndk) = (0usize, 0usize, 0usize);
-    let mut straddlers_only = true;
-    for e in row {
-        let k = nb.index[e] as usize;
-        let (lka, hka) = (lo[k][a], hi[k][a]);
-        let wm = (lka < c) & (c <= hka);
-        let wp = (lka <= c) & (c < hka);
-        // positive-area overlap of the footprints (edge contact carries no area)
-        let over = (lo[k][b] < rb1) & (hi[k][b] > rb0) & (lo[k][d] < rd1) & (hi[k][d] > rd0);
-        let keep = (wm | wp) & over & active[k];
-        let t = 2 * nc as u32;
-        s.cover[nc] = Cover {
-            entry: e,
-            k,
-            wm: i32::from(wm),
-            wp: i32::from(wp),
-            b0: 0,
-            b1: u32::MAX,
-            d0: 0,
-            d1: u32::MAX,
-        };
-        let inside = [
-            (lo[k][b], rb0 < lo[k][b], t, 0),
-            (hi[k][b], hi[k][b] < rb1, t + 1, 0),
-            (lo[k][d], rd0 < lo[k][d], t, 1),
-            (hi[k][d], hi[k][d] < rd1, t + 1, 1),
-        ];
-        for (v, ins, tag, axis) in inside {
-            let (vals, tags, n) = if axis == 0 {
-                (&mut s.eb, &mut s.tb, &mut nbk)
-            } else {
-                (&mut s.ed, &mut s.td, &mut ndk)
-            };
-            vals[*n] = v;
-            tags[*n] = tag;
-            *n += usize::from(ins & keep);
-        }
-        straddlers_only &= !keep | (wm & wp);
-        nc += usize::from(keep);
-    }
+    //    W⁻ = [lo < c ≤ hi], W⁺ = [lo ≤ c < hi], with a positive-area footprint overlap
+    //    (edge contact carries no area). Written without branches (the outcome is
+    //    unpredictable): every slot is filled and the length advances only when it counts.
+    s.cover.resize(n, Cover::default());
+    s.keep.resize(n, false);
+    let (nc, generic) = classify(
+        &loc.lo[a],
+        &loc.hi[a],
+        &loc.ov[b],
+        &loc.ov[d],
+        c,
+        &mut s.keep,
+        &mut s.cover,
+    );
     s.cover.truncate(nc);
-    let generic = straddlers_only;
     // 2. Breakpoints (sorted, exact duplicates merged) and each footprint's index range.
-    let mb = breakpoints(&s.eb[..nbk], rb0, rb1, &mut s.xb, &mut s.rank, &mut s.slot);
-    for (i, &tag) in s.tb[..nbk].iter().enumerate() {
-        let cv = &mut s.cover[(tag >> 1) as usize];
-        if tag & 1 == 0 {
-            cv.b0 = s.rank[i];
-        } else {
-            cv.b1 = s.rank[i];
-        }
-    }
-    let md = breakpoints(&s.ed[..ndk], rd0, rd1, &mut s.xd, &mut s.rank, &mut s.slot);
-    for (i, &tag) in s.td[..ndk].iter().enumerate() {
-        let cv = &mut s.cover[(tag >> 1) as usize];
-        if tag & 1 == 0 {
-            cv.d0 = s.rank[i];
-        } else {
-            cv.d1 = s.rank[i];
-        }
-    }
+    let [rank0, rank1, rank2] = &mut s.rank;
+    let (rank_b, rank_d) = match a {
+        0 => (rank1, rank2),
+        1 => (rank2, rank0),
+        _ => (rank0, rank1),
+    };
+    let mb = breakpoints(
+        &loc.sorted[b],
+        &loc.group[b],
+        &s.keep,
+        rb0,
+        rb1,
+        &mut s.xb,
+        rank_b,
+    );
+    let md = breakpoints(
+        &loc.sorted[d],
+        &loc.group[d],
+        &s.keep,
+        rd0,
+        rd1,
+        &mut s.xd,
+        rank_d,
+    );
+    cover_ranges(&mut s.cover, rank_b, rank_d, mb as u32, md as u32);
+    let arm = c - x[j][a];
+    let dwj = wjp - wjm;
+    s.tables.ensure(s.cover.len() + 2);
+    s.wd.clear();
+    s.wd.extend(s.xd.windows(2).map(|w| w[1] - w[0]));
     let stride = md + 1;
     let size = (mb + 1) * stride;
-    for cv in s.cover.iter_mut() {
-        cv.b1 = cv.b1.min(mb as u32);
-        cv.d1 = cv.d1.min(md as u32);
-    }
     // 2-D difference arrays: of the straddler count (generic case), or of σ⁻ and σ⁺
-    // without j (coincident faces present).
-    s.dm.clear();
-    s.dm.resize(size, 0);
-    if !generic {
-        s.dp.clear();
-        s.dp.resize(size, 0);
+    // without j (coincident faces present). They are all zero on entry.
+    if s.dm.len() < size {
+        s.dm.resize(size, 0);
     }
-    for cv in &s.cover {
-        let (b0, b1, d0, d1) = (
-            cv.b0 as usize,
-            cv.b1 as usize,
-            cv.d0 as usize,
-            cv.d1 as usize,
-        );
-        let targets: [(&mut Vec<i32>, i32); 2] = if generic {
-            [(&mut s.dm, 1), (&mut s.dp, 0)]
-        } else {
-            [(&mut s.dm, cv.wm), (&mut s.dp, cv.wp)]
-        };
-        for (diff, w) in targets {
-            if w != 0 {
-                diff[b0 * stride + d0] += 1;
-                diff[b1 * stride + d0] -= 1;
-                diff[b0 * stride + d1] -= 1;
-                diff[b1 * stride + d1] += 1;
-            }
+    if generic {
+        scatter_diff::<true>(&s.cover, &mut s.dm[..size], &mut [], stride);
+    } else {
+        if s.dp.len() < size {
+            s.dp.resize(size, 0);
         }
+        scatter_diff::<false>(&s.cover, &mut s.dm[..size], &mut s.dp[..size], stride);
     }
 
     // 3. One pass over the cells: prefix sums give the counts, then the plane rule per
     //    cell and the summed-area table of w = A/(σ⁻σ⁺). Reciprocals come from tables
     //    with 1/0 := 0, which drops the σ = 0 terms of V1 and G1 without a branch.
-    s.tables.ensure(s.cover.len() + 2);
-    s.wd.clear();
-    s.wd.extend(s.xd.windows(2).map(|w| w[1] - w[0]));
     s.acc_m.clear();
     s.acc_m.resize(md, 0);
-    s.sat.clear();
-    s.sat.resize(size, 0.0);
-    let arm = c - x[j][a];
-    let dwj = wjp - wjm;
+    // the table's first row and column are zero; the cell pass writes the rest
+    if s.sat.len() < size {
+        s.sat.resize(size, 0.0);
+    }
+    s.sat[..stride].fill(0.0);
+    for ib in 1..=mb {
+        s.sat[ib * stride] = 0.0;
+    }
     let sums = if generic {
         cells_generic(
             &s.xb,
@@ -527,18 +762,19 @@ fn sweep_face(
             wjp,
         )
     };
+    // restore the all-zero difference arrays
+    clear_diff(&s.cover, &mut s.dm[..size], stride);
+    if !generic {
+        clear_diff(&s.cover, &mut s.dp[..size], stride);
+    }
     // the generic sums are for j's high face; its low face mirrors them (σ⁻ ↔ σ⁺)
     let sgn = if generic { f64::from(-dwj) } else { 1.0 };
-    let own = arm * sgn * sums.own;
-    let bnd = sgn * sums.boundary;
-    let exposed = sums.exposed;
-    let dwj = f64::from(dwj);
     FaceSums {
         plane: c,
-        dw_j: dwj,
-        own,
-        boundary: bnd,
-        exposed,
+        dw_j: f64::from(dwj),
+        own: arm * sgn * sums.own,
+        boundary: sgn * sums.boundary,
+        exposed: sums.exposed,
     }
 }
 
@@ -560,6 +796,9 @@ struct Tables {
     one: Vec<f64>,
     /// exposed[k] = 1 if k = 0 (no straddler: the face is on the free surface).
     exposed: Vec<f64>,
+    /// [pair, one, exposed, 0] per k, for the generic cell loop (one bounds check and one
+    /// cache line per lookup).
+    generic: Vec<[f64; 4]>,
 }
 
 impl Tables {
@@ -571,6 +810,9 @@ impl Tables {
                 .push(if k == 0.0 { 0.0 } else { 1.0 / (k * (k + 1.0)) });
             self.one.push(1.0 / (k + 1.0));
             self.exposed.push(if k == 0.0 { 1.0 } else { 0.0 });
+            let i = self.inv.len() - 1;
+            self.generic
+                .push([self.pair[i], self.one[i], self.exposed[i], 0.0]);
         }
     }
 }
@@ -592,7 +834,47 @@ fn cells_generic(
     let mb = xb.len() - 1;
     let (mut own, mut exposed) = (0.0, 0.0);
     let acc = &mut acc[..md];
-    for ib in 0..mb {
+    let tab = &t.generic[..];
+    // Two rows at a time: the running sums along a row are serial, so two independent
+    // rows halve the latency per cell. Every sum is formed in the same order as one row
+    // at a time would.
+    let mut ib = 0;
+    while ib + 2 <= mb {
+        let (wb0, wb1) = (xb[ib + 1] - xb[ib], xb[ib + 2] - xb[ib + 1]);
+        let d0 = &diff[ib * stride..ib * stride + md];
+        let d1 = &diff[(ib + 1) * stride..(ib + 1) * stride + md];
+        let (head, tail) = sat.split_at_mut((ib + 1) * stride);
+        let prev = &head[ib * stride + 1..ib * stride + 1 + md];
+        let (c0, c1) = tail.split_at_mut(stride);
+        let (c0, c1) = (&mut c0[1..1 + md], &mut c1[1..1 + md]);
+        let (mut run0, mut run1) = (0i32, 0i32);
+        let (mut rw0, mut rw1) = (0.0, 0.0);
+        let (mut own0, mut own1, mut exp0, mut exp1) = (0.0, 0.0, 0.0, 0.0);
+        for id in 0..md {
+            run0 += d0[id];
+            run1 += d1[id];
+            let k0 = acc[id] + run0;
+            let k1 = k0 + run1;
+            acc[id] = k1;
+            let w = wd[id];
+            let (t0, t1) = (tab[k0 as usize], tab[k1 as usize]);
+            rw0 += w * t0[0];
+            rw1 += w * t1[0];
+            own0 += w * t0[1];
+            own1 += w * t1[1];
+            exp0 += w * t0[2];
+            exp1 += w * t1[2];
+            let s0 = prev[id] + wb0 * rw0;
+            c0[id] = s0;
+            c1[id] = s0 + wb1 * rw1;
+        }
+        own += wb0 * own0;
+        exposed += wb0 * exp0;
+        own += wb1 * own1;
+        exposed += wb1 * exp1;
+        ib += 2;
+    }
+    if ib < mb {
         let wb = xb[ib + 1] - xb[ib];
         let drow = &diff[ib * stride..ib * stride + md];
         let (head, tail) = sat.split_at_mut((ib + 1) * stride);
@@ -604,10 +886,10 @@ fn cells_generic(
         for id in 0..md {
             run += drow[id];
             acc[id] += run;
-            let k = acc[id] as usize;
-            run_w += wd[id] * t.pair[k];
-            row_own += wd[id] * t.one[k];
-            row_exp += wd[id] * t.exposed[k];
+            let tk = tab[acc[id] as usize];
+            run_w += wd[id] * tk[0];
+            row_own += wd[id] * tk[1];
+            row_exp += wd[id] * tk[2];
             cur[id] = prev[id] + wb * run_w;
         }
         own += wb * row_own;
@@ -689,49 +971,6 @@ fn cells_coincident(
         boundary: bnd,
         exposed,
     }
-}
-
-/// Merge the footprint edges strictly inside (r0, r1) into the sorted breakpoint list
-/// `xs` = [r0, distinct edges ascending, r1], exact duplicates merged, and set `rank[i]` to
-/// the breakpoint index of edge i. Returns the number of cells.
-///
-/// Ranking by counting (rank = number of smaller edges) costs n² branch-free comparisons,
-/// which for the few tens of edges of a face beats a sort with unpredictable branches.
-fn breakpoints(
-    vals: &[f64],
-    r0: f64,
-    r1: f64,
-    xs: &mut Vec<f64>,
-    rank: &mut Vec<u32>,
-    slot: &mut Vec<f64>,
-) -> usize {
-    let n = vals.len();
-    rank.clear();
-    rank.extend(
-        vals.iter()
-            .map(|&v| vals.iter().map(|&u| u32::from(u < v)).sum::<u32>()),
-    );
-    // equal edges share a rank; the ranks of distinct values are the occupied slots
-    slot.clear();
-    slot.resize(n, f64::NAN);
-    for (i, &r) in rank.iter().enumerate() {
-        slot[r as usize] = vals[i];
-    }
-    xs.clear();
-    xs.push(r0);
-    // dense index of each occupied slot (r0 is breakpoint 0)
-    for sl in slot.iter_mut() {
-        if !sl.is_nan() {
-            xs.push(*sl);
-            // reuse the slot to hold the breakpoint index of its value
-            *sl = (xs.len() - 1) as f64;
-        }
-    }
-    for r in rank.iter_mut() {
-        *r = slot[*r as usize] as u32;
-    }
-    xs.push(r1);
-    xs.len() - 1
 }
 
 /// Sum of the table's cells over [b0, b1) × [d0, d1).

@@ -14,10 +14,13 @@
 //! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
 
 pub mod cloud;
+pub mod contact;
 pub mod error;
 pub mod geometry;
 pub mod material;
 pub mod neighbours;
+pub mod scene;
+pub mod solver;
 
 pub use cloud::{Boxes, Cloud};
 pub use error::GeometryError;

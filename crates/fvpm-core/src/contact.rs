@@ -1,0 +1,310 @@
+//! Rigid tools in penalty contact with the particles: a sphere (the indenter) and a plane
+//! (a wall), with prescribed motion (`docs/theory.md` §4.12).
+//!
+//! For a sphere of radius R at x_s and a particle i with box half-width h_i:
+//!
+//! ```text
+//! δ_i = R − dist(x_s, box_i)                      (parry: distance from the centre to the box)
+//! n_i = (x_i − x_s)/|x_i − x_s|                    (line of centres, as in the seed)
+//! F_i = max(0, k_i δ_i − c_i (v_i − v_s)·n_i) n_i,  k_i = α M ℓ_i,  c_i = 2ζ√(k_i m_i)   (C1)
+//! ```
+//!
+//! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
+//! stiffness factor (default 1): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL step already
+//! resolves (ω Δt ≤ 0.4√α at Courant number 1), so contact adds no time-step restriction.
+//! Only particles with exposed area (a_i > 0, from the geometry sweep) are candidates, so
+//! subsurface particles whose boxes reach near the surface are not loaded directly.
+//! Coulomb friction is optional (μ = 0 by default): F_t = −μ F_n v_t/√(|v_t|² + v_ε²).
+//!
+//! The plane z-wall (point p, unit normal n pointing into the body side): δ_i =
+//! h_i − (x_i − p)·n, force along n.
+//!
+//! The sphere–box distance is answered by parry (`Cuboid::distance_to_local_point`); the
+//! broad phase is a per-particle box test |x_i − x_s|_∞ < R + h_i, parallel with rayon.
+
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::Cuboid;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How a tool moves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Motion {
+    /// At rest.
+    Fixed,
+    /// Constant velocity (m/s).
+    Constant([f64; 3]),
+    /// Piecewise-linear path through (time s, position m) waypoints, at rest after the last.
+    Path(Vec<(f64, [f64; 3])>),
+    /// Position and velocity are set by the caller (e.g. from Python) between steps.
+    Manual,
+}
+
+/// A rigid tool.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Tool {
+    Sphere(Sphere),
+    Plane(Plane),
+}
+
+/// A rigid sphere.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sphere {
+    /// Radius R (m).
+    pub radius: f64,
+    /// Centre (m).
+    pub centre: [f64; 3],
+    /// Velocity (m/s) over the last step.
+    pub velocity: [f64; 3],
+    pub motion: Motion,
+    /// Penalty stiffness factor α in k = α M ℓ (C1).
+    pub stiffness: f64,
+    /// Damping ratio ζ of the penalty spring.
+    pub damping: f64,
+    /// Coulomb friction coefficient μ.
+    pub friction: f64,
+}
+
+/// A rigid plane: the body lies on the side the normal points to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plane {
+    pub point: [f64; 3],
+    /// Unit normal pointing into the body.
+    pub normal: [f64; 3],
+    pub velocity: [f64; 3],
+    pub motion: Motion,
+    pub stiffness: f64,
+    pub damping: f64,
+    pub friction: f64,
+}
+
+/// Regularisation speed of the friction law (m/s).
+const FRICTION_SLIP_SPEED: f64 = 1e-3;
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+impl Motion {
+    /// Position at time t along a path (None for the other motions).
+    fn path_position(&self, t: f64) -> Option<[f64; 3]> {
+        let Motion::Path(w) = self else { return None };
+        let first = w.first()?;
+        if t <= first.0 {
+            return Some(first.1);
+        }
+        for k in 1..w.len() {
+            let (t0, p0) = w[k - 1];
+            let (t1, p1) = w[k];
+            if t <= t1 {
+                let f = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+                return Some(std::array::from_fn(|a| p0[a] + f * (p1[a] - p0[a])));
+            }
+        }
+        Some(w.last()?.1)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        match self {
+            Motion::Constant(v) if v.iter().any(|c| !c.is_finite()) => {
+                Err("constant velocity must be finite".into())
+            }
+            Motion::Path(w) => {
+                if w.is_empty() {
+                    return Err("a path needs at least one waypoint".into());
+                }
+                for (k, (t, p)) in w.iter().enumerate() {
+                    if !t.is_finite() || p.iter().any(|c| !c.is_finite()) {
+                        return Err(format!("waypoint {k} is not finite"));
+                    }
+                    if k > 0 && *t < w[k - 1].0 {
+                        return Err(format!("waypoint {k}: times must not decrease"));
+                    }
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Tool {
+    /// Check the parameters; the message names the parameter.
+    pub fn validate(&self) -> Result<(), String> {
+        let (stiff, damp, fric, motion) = match self {
+            Tool::Sphere(s) => {
+                if !(s.radius.is_finite() && s.radius > 0.0) {
+                    return Err(format!("sphere radius = {}: must be > 0", s.radius));
+                }
+                if s.centre.iter().any(|c| !c.is_finite()) {
+                    return Err("sphere centre must be finite".into());
+                }
+                (s.stiffness, s.damping, s.friction, &s.motion)
+            }
+            Tool::Plane(p) => {
+                let nn = dot(p.normal, p.normal);
+                if !((nn - 1.0).abs() < 1e-9) {
+                    return Err("plane normal must be a unit vector".into());
+                }
+                (p.stiffness, p.damping, p.friction, &p.motion)
+            }
+        };
+        if !(stiff.is_finite() && stiff > 0.0) {
+            return Err(format!("contact stiffness factor = {stiff}: must be > 0"));
+        }
+        if !(damp.is_finite() && damp >= 0.0) {
+            return Err(format!("contact damping ratio = {damp}: must be >= 0"));
+        }
+        if !(fric.is_finite() && fric >= 0.0) {
+            return Err(format!("friction coefficient = {fric}: must be >= 0"));
+        }
+        motion.validate()
+    }
+
+    fn position_mut(&mut self) -> (&mut [f64; 3], &mut [f64; 3], &Motion) {
+        match self {
+            Tool::Sphere(s) => (&mut s.centre, &mut s.velocity, &s.motion),
+            Tool::Plane(p) => (&mut p.point, &mut p.velocity, &p.motion),
+        }
+    }
+
+    /// Move the tool from time t to t + dt by its prescribed motion; its velocity becomes
+    /// the mean velocity over the step.
+    pub fn advance(&mut self, t: f64, dt: f64) {
+        let (pos, vel, motion) = self.position_mut();
+        match motion {
+            Motion::Fixed => *vel = [0.0; 3],
+            Motion::Constant(v) => {
+                let v = *v;
+                for a in 0..3 {
+                    pos[a] += dt * v[a];
+                }
+                *vel = v;
+            }
+            Motion::Path(_) => {
+                let new = motion.path_position(t + dt).unwrap_or(*pos);
+                if dt > 0.0 {
+                    *vel = std::array::from_fn(|a| (new[a] - pos[a]) / dt);
+                }
+                *pos = new;
+            }
+            Motion::Manual => {
+                let v = *vel;
+                for a in 0..3 {
+                    pos[a] += dt * v[a];
+                }
+            }
+        }
+    }
+
+    /// Velocity of the tool (m/s) over the last step.
+    pub fn velocity(&self) -> [f64; 3] {
+        match self {
+            Tool::Sphere(s) => s.velocity,
+            Tool::Plane(p) => p.velocity,
+        }
+    }
+}
+
+/// Contact force on one particle from one tool (C1), given the penetration δ > 0, the
+/// unit normal n (into the particle), the relative velocity and the spring constants.
+#[allow(clippy::too_many_arguments)]
+fn penalty(
+    delta: f64,
+    n: [f64; 3],
+    v_rel: [f64; 3],
+    k: f64,
+    mass: f64,
+    zeta: f64,
+    mu: f64,
+) -> [f64; 3] {
+    let vn = dot(v_rel, n);
+    let c = 2.0 * zeta * (k * mass).sqrt();
+    let fnorm = (k * delta - c * vn).max(0.0);
+    let mut f = [fnorm * n[0], fnorm * n[1], fnorm * n[2]];
+    if mu > 0.0 && fnorm > 0.0 {
+        let vt = [v_rel[0] - vn * n[0], v_rel[1] - vn * n[1], v_rel[2] - vn * n[2]];
+        let s = (dot(vt, vt) + FRICTION_SLIP_SPEED * FRICTION_SLIP_SPEED).sqrt();
+        for a in 0..3 {
+            f[a] -= mu * fnorm * vt[a] / s;
+        }
+    }
+    f
+}
+
+/// Forces of all tools on the particles (written to `out`, N) and the force of the
+/// particles on each tool (returned, N). `modulus[m]` is the P-wave modulus ρ0c_p² and
+/// `rho0[m]` the reference density of material m.
+#[allow(clippy::too_many_arguments)]
+pub fn tool_forces(
+    tools: &[Tool],
+    x: &[[f64; 3]],
+    v: &[[f64; 3]],
+    h: &[f64],
+    mass: &[f64],
+    active: &[bool],
+    exposed: &[f64],
+    modulus: &[f64],
+    rho0: &[f64],
+    material: &[u16],
+    out: &mut [[f64; 3]],
+) -> Vec<[f64; 3]> {
+    out.par_iter_mut().for_each(|f| *f = [0.0; 3]);
+    let mut on_tools = Vec::with_capacity(tools.len());
+    for tool in tools {
+        let per: Vec<[f64; 3]> = (0..x.len())
+            .into_par_iter()
+            .map(|i| {
+                if !active[i] || exposed[i] <= 0.0 || mass[i] <= 0.0 {
+                    return [0.0; 3];
+                }
+                let m_mod = modulus[material[i] as usize];
+                // particle size ℓ_i = (m_i/ρ0)^{1/3}
+                let ell = (mass[i] / rho0[material[i] as usize]).cbrt();
+                match tool {
+                    Tool::Sphere(s) => {
+                        let d = sub(x[i], s.centre);
+                        // broad phase
+                        if d.iter().any(|c| c.abs() >= s.radius + h[i]) {
+                            return [0.0; 3];
+                        }
+                        let cub = Cuboid::new(parry3d_f64::math::Vector::new(h[i], h[i], h[i]));
+                        let local = parry3d_f64::math::Vector::new(-d[0], -d[1], -d[2]);
+                        let dist = cub.distance_to_local_point(local, true);
+                        let delta = s.radius - dist;
+                        let r = dot(d, d).sqrt();
+                        if delta <= 0.0 || r == 0.0 {
+                            return [0.0; 3];
+                        }
+                        let n = [d[0] / r, d[1] / r, d[2] / r];
+                        let k = s.stiffness * m_mod * ell;
+                        penalty(delta, n, sub(v[i], s.velocity), k, mass[i], s.damping, s.friction)
+                    }
+                    Tool::Plane(p) => {
+                        let gap = dot(sub(x[i], p.point), p.normal);
+                        let delta = h[i] - gap;
+                        if delta <= 0.0 {
+                            return [0.0; 3];
+                        }
+                        let k = p.stiffness * m_mod * ell;
+                        penalty(delta, p.normal, sub(v[i], p.velocity), k, mass[i], p.damping, p.friction)
+                    }
+                }
+            })
+            .collect();
+        let mut total = [0.0; 3];
+        for (o, f) in out.iter_mut().zip(&per) {
+            for a in 0..3 {
+                o[a] += f[a];
+                total[a] -= f[a];
+            }
+        }
+        on_tools.push(total);
+    }
+    on_tools
+}
+
