@@ -227,7 +227,11 @@ fn penalty(
     let fnorm = (k * delta - c * vn).max(0.0);
     let mut f = [fnorm * n[0], fnorm * n[1], fnorm * n[2]];
     if mu > 0.0 && fnorm > 0.0 {
-        let vt = [v_rel[0] - vn * n[0], v_rel[1] - vn * n[1], v_rel[2] - vn * n[2]];
+        let vt = [
+            v_rel[0] - vn * n[0],
+            v_rel[1] - vn * n[1],
+            v_rel[2] - vn * n[2],
+        ];
         let s = (dot(vt, vt) + FRICTION_SLIP_SPEED * FRICTION_SLIP_SPEED).sqrt();
         for a in 0..3 {
             f[a] -= mu * fnorm * vt[a] / s;
@@ -282,7 +286,15 @@ pub fn tool_forces(
                         }
                         let n = [d[0] / r, d[1] / r, d[2] / r];
                         let k = s.stiffness * m_mod * ell;
-                        penalty(delta, n, sub(v[i], s.velocity), k, mass[i], s.damping, s.friction)
+                        penalty(
+                            delta,
+                            n,
+                            sub(v[i], s.velocity),
+                            k,
+                            mass[i],
+                            s.damping,
+                            s.friction,
+                        )
                     }
                     Tool::Plane(p) => {
                         let gap = dot(sub(x[i], p.point), p.normal);
@@ -291,7 +303,15 @@ pub fn tool_forces(
                             return [0.0; 3];
                         }
                         let k = p.stiffness * m_mod * ell;
-                        penalty(delta, p.normal, sub(v[i], p.velocity), k, mass[i], p.damping, p.friction)
+                        penalty(
+                            delta,
+                            p.normal,
+                            sub(v[i], p.velocity),
+                            k,
+                            mass[i],
+                            p.damping,
+                            p.friction,
+                        )
                     }
                 }
             })
@@ -307,4 +327,3 @@ pub fn tool_forces(
     }
     on_tools
 }
-

@@ -13,13 +13,16 @@
 //!   free-surface vectors B_i, by one sweep per box face (`docs/theory.md`).
 //! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
 
+pub mod case;
 pub mod cloud;
 pub mod contact;
 pub mod error;
 pub mod geometry;
+pub mod io;
 pub mod material;
 pub mod neighbours;
 pub mod scene;
+pub mod scratch;
 pub mod solver;
 
 pub use cloud::{Boxes, Cloud};

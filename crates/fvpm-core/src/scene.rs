@@ -95,7 +95,7 @@ use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::fmt;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Most particles a generator will produce; beyond this the parameters are surely a mistake.
@@ -306,7 +306,7 @@ impl Specimen {
 /// indenter, finest particles 15 times smaller, about 2·10⁴ particles.
 ///
 /// Deserialised strictly (`deny_unknown_fields`); missing fields take their defaults.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ScratchSpecimenParams {
     /// Finest spacing Δx₀ (m), in the refined core. Default 400e-6/15 m (indenter

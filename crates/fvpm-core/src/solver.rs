@@ -113,13 +113,21 @@ impl SolverOptions {
             }
         }
         if !(self.skin_fraction.is_finite() && self.skin_fraction >= 0.0) {
-            return bad("skin_fraction", self.skin_fraction, "must be finite and >= 0");
+            return bad(
+                "skin_fraction",
+                self.skin_fraction,
+                "must be finite and >= 0",
+            );
         }
         if !(self.max_speed_factor.is_finite() && self.max_speed_factor > 0.0) {
             return bad("max_speed_factor", self.max_speed_factor, "must be > 0");
         }
         if !(self.energy_error_limit.is_finite() && self.energy_error_limit >= 0.0) {
-            return bad("energy_error_limit", self.energy_error_limit, "must be >= 0");
+            return bad(
+                "energy_error_limit",
+                self.energy_error_limit,
+                "must be >= 0",
+            );
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");
@@ -250,6 +258,9 @@ pub struct Energies {
     pub external_work: f64,
     pub removed: f64,
     pub initial: f64,
+    /// Largest energy scale seen so far (J): max of the initial energy, |external work|,
+    /// kinetic + elastic and the energy dissipated plastically and numerically.
+    pub scale: f64,
 }
 
 impl Energies {
@@ -259,18 +270,22 @@ impl Energies {
             - self.external_work
             - self.initial
     }
-    /// |balance| relative to the largest energy that has entered the books.
+    /// |balance| relative to the largest energy scale seen so far.
     pub fn relative_error(&self) -> f64 {
-        let scale = self
-            .initial
-            .abs()
-            .max(self.external_work.abs())
-            .max(self.kinetic + self.elastic);
-        if scale > 0.0 {
-            self.balance().abs() / scale
+        if self.scale > 0.0 {
+            self.balance().abs() / self.scale
         } else {
             0.0
         }
+    }
+
+    fn update_scale(&mut self) {
+        self.scale = self
+            .scale
+            .max(self.initial.abs())
+            .max(self.external_work.abs())
+            .max(self.kinetic + self.elastic)
+            .max(self.plastic_work + self.dissipated + self.removed);
     }
 }
 
@@ -425,6 +440,9 @@ fn invert3(m: &Mat3) -> Option<(Mat3, f64)> {
     Some((inv, 1.0 / (fro(m) * fro(&inv))))
 }
 
+/// Steps before the energy-balance check starts.
+const ENERGY_CHECK_AFTER: u64 = 50;
+
 /// Below this reciprocal condition number of M_i the gradient falls back to G_i/V_i.
 const MIN_RCOND: f64 = 1e-3;
 
@@ -490,7 +508,11 @@ impl Simulation {
                 rho0: m.elastic.density,
             })
             .collect();
-        let rho: Vec<f64> = setup.material.iter().map(|&m| consts[m as usize].rho0).collect();
+        let rho: Vec<f64> = setup
+            .material
+            .iter()
+            .map(|&m| consts[m as usize].rho0)
+            .collect();
         let mut v = setup.v.clone();
         for (i, k) in setup.kind.iter().enumerate() {
             match k {
@@ -536,7 +558,11 @@ impl Simulation {
             nb: Neighbours::default(),
             geo: Geometry::default(),
             x_build: Vec::new(),
-            skin: if n > 0 { setup.options.skin_fraction * hmin } else { 0.0 },
+            skin: if n > 0 {
+                setup.options.skin_fraction * hmin
+            } else {
+                0.0
+            },
             consts,
             neighbour_builds: 0,
             had_neighbours: Vec::new(),
@@ -556,6 +582,7 @@ impl Simulation {
         sim.energies.kinetic = sim.kinetic_energy();
         sim.energies.elastic = sim.elastic_energy();
         sim.energies.initial = sim.energies.kinetic + sim.energies.elastic;
+        sim.energies.update_scale();
         sim.dt = sim.stable_dt(sim.options.cfl);
         if let Some(dt) = sim.options.dt {
             let limit = sim.stable_dt(1.0);
@@ -674,9 +701,7 @@ impl Simulation {
             p.x.par_iter()
                 .zip(&self.x_build)
                 .zip(&p.active)
-                .any(|((x, xb), &act)| {
-                    act && (0..3).any(|a| (x[a] - xb[a]).abs() > lim)
-                })
+                .any(|((x, xb), &act)| act && (0..3).any(|a| (x[a] - xb[a]).abs() > lim))
         };
         if rebuild {
             self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &p.active, self.skin);
@@ -721,7 +746,9 @@ impl Simulation {
                 }
                 let vol = geo.volume[i];
                 let inv = if corrected {
-                    invert3(&m).filter(|(_, rc)| *rc > MIN_RCOND).map(|(inv, _)| inv)
+                    invert3(&m)
+                        .filter(|(_, rc)| *rc > MIN_RCOND)
+                        .map(|(inv, _)| inv)
                 } else {
                     None
                 };
@@ -853,7 +880,10 @@ impl Simulation {
             &p.mass,
             &p.active,
             &geo.exposed_area,
-            &consts.iter().map(|c| c.rho0 * c.cp * c.cp).collect::<Vec<_>>(),
+            &consts
+                .iter()
+                .map(|c| c.rho0 * c.cp * c.cp)
+                .collect::<Vec<_>>(),
             &consts.iter().map(|c| c.rho0).collect::<Vec<_>>(),
             &p.material,
             &mut self.contact_force,
@@ -916,13 +946,11 @@ impl Simulation {
     fn impose_kinematics(&mut self) {
         let groups = &self.groups;
         let p = &mut self.particles;
-        p.v.par_iter_mut()
-            .zip(&p.kind)
-            .for_each(|(v, k)| match k {
-                Kind::Fixed => *v = [0.0; 3],
-                Kind::Prescribed(g) => groups[*g as usize].apply(v),
-                Kind::Free => {}
-            });
+        p.v.par_iter_mut().zip(&p.kind).for_each(|(v, k)| match k {
+            Kind::Fixed => *v = [0.0; 3],
+            Kind::Prescribed(g) => groups[*g as usize].apply(v),
+            Kind::Free => {}
+        });
     }
 
     fn half_kick(&mut self, dt: f64) {
@@ -964,37 +992,33 @@ impl Simulation {
             .zip(p.damage.par_iter_mut())
             .zip(plastic.par_iter_mut().zip(fails.par_iter_mut()))
             .enumerate()
-            .for_each(
-                |(i, ((((((rho, pr), s), ep), edp), dmg), (wp, fail)))| {
-                    if !act[i] {
-                        return;
+            .for_each(|(i, ((((((rho, pr), s), ep), edp), dmg), (wp, fail)))| {
+                if !act[i] {
+                    return;
+                }
+                let m = &materials[mat[i] as usize];
+                let c = &consts[mat[i] as usize];
+                let (d, _w) = strain_rate_and_spin(&l[i]);
+                let trd = d[0] + d[1] + d[2];
+                // S3: continuity and EOS
+                *rho *= (-dt * trd).exp();
+                *pr = c.bulk * (*rho / c.rho0 - 1.0);
+                // S4: objective elastic trial, then the return to the JC surface
+                let trial = hughes_winget_update(s, &l[i], dt, c.shear);
+                let r = m.radial_return(&trial, *ep, dt, 0.0);
+                *s = r.deviator;
+                *ep += r.delta_eps_p;
+                *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
+                if r.delta_eps_p > 0.0 {
+                    *wp = mass[i] / *rho * r.yield_stress * r.delta_eps_p;
+                    if let Some(ef) =
+                        m.failure_strain(material::triaxiality(*pr, von_mises(s)), *edp, 0.0)
+                    {
+                        *dmg += material::damage_increment(r.delta_eps_p, ef);
                     }
-                    let m = &materials[mat[i] as usize];
-                    let c = &consts[mat[i] as usize];
-                    let (d, _w) = strain_rate_and_spin(&l[i]);
-                    let trd = d[0] + d[1] + d[2];
-                    // S3: continuity and EOS
-                    *rho *= (-dt * trd).exp();
-                    *pr = c.bulk * (*rho / c.rho0 - 1.0);
-                    // S4: objective elastic trial, then the return to the JC surface
-                    let trial = hughes_winget_update(s, &l[i], dt, c.shear);
-                    let r = m.radial_return(&trial, *ep, dt, 0.0);
-                    *s = r.deviator;
-                    *ep += r.delta_eps_p;
-                    *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
-                    if r.delta_eps_p > 0.0 {
-                        *wp = mass[i] / *rho * r.yield_stress * r.delta_eps_p;
-                        if let Some(ef) = m.failure_strain(
-                            material::triaxiality(*pr, von_mises(s)),
-                            *edp,
-                            0.0,
-                        ) {
-                            *dmg += material::damage_increment(r.delta_eps_p, ef);
-                        }
-                    }
-                    *fail = deletion && *dmg >= 1.0;
-                },
-            );
+                }
+                *fail = deletion && *dmg >= 1.0;
+            });
         let work = plastic.iter().sum();
         let failed = (0..n).filter(|&i| fails[i]).collect();
         (work, failed)
@@ -1002,7 +1026,8 @@ impl Simulation {
 
     fn delete(&mut self, failed: &[usize]) {
         for &i in failed {
-            let e_kin = 0.5 * self.particles.mass[i] * dot(self.particles.v[i], self.particles.v[i]);
+            let e_kin =
+                0.5 * self.particles.mass[i] * dot(self.particles.v[i], self.particles.v[i]);
             let e_el = self.particle_elastic_energy(i);
             let p = &mut self.particles;
             p.active[i] = false;
@@ -1103,6 +1128,7 @@ impl Simulation {
         self.energies.external_work += (contact_power + presc_power + gravity_power) * dt;
         self.energies.kinetic = self.kinetic_energy();
         self.energies.elastic = self.elastic_energy();
+        self.energies.update_scale();
         self.check(step)?;
         self.dt = match self.options.dt {
             Some(d) => d,
@@ -1176,7 +1202,8 @@ impl Simulation {
             });
         }
         let lim = self.options.energy_error_limit;
-        if lim > 0.0 {
+        // the books need a few steps to mean anything when everything starts at rest
+        if lim > 0.0 && step > ENERGY_CHECK_AFTER {
             let err = self.energies.relative_error();
             if err > lim {
                 return Err(SolverError::EnergyDrift {

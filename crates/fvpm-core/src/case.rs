@@ -1,0 +1,349 @@
+//! Case files: strict TOML (serde, `deny_unknown_fields` everywhere, no `flatten`), SI units.
+//! Every key is documented in `cases/README.md`.
+//!
+//! Parsing errors name the file, the line and column, the key and what was expected (the
+//! `toml` crate's spans); physically impossible values are rejected by [`Case::validate`]
+//! with the key and the reason. A bad case writes nothing.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::material::Material;
+use crate::scene::ScratchSpecimenParams;
+use crate::solver::SolverOptions;
+
+/// A bad case file or override: everything the user needs to fix it.
+#[derive(Debug, Error)]
+pub enum CaseError {
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: `--set {item}`: {why}")]
+    Override {
+        file: String,
+        item: String,
+        why: String,
+    },
+    #[error("{file}: `{key}` = {value}: {why}")]
+    Invalid {
+        file: String,
+        key: String,
+        value: String,
+        why: String,
+    },
+}
+
+/// A scratch case: copper specimen, rigid spherical indenter, descent then slide.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// A free-text title for outputs.
+    #[serde(default)]
+    pub title: String,
+    #[serde(default)]
+    pub output: Output,
+    /// The specimen's material (default: the seed's copper, Tables 1–3).
+    #[serde(default = "Material::copper_seed")]
+    pub material: Material,
+    #[serde(default)]
+    pub specimen: ScratchSpecimenParams,
+    #[serde(default)]
+    pub indenter: Indenter,
+    #[serde(default = "scratch_solver_defaults")]
+    pub solver: SolverOptions,
+}
+
+fn scratch_solver_defaults() -> SolverOptions {
+    SolverOptions::default()
+}
+
+/// Where and how often results are written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    /// Output folder, relative to the case file (overridden by `--out`).
+    pub dir: PathBuf,
+    /// Interval between rows of forces.csv (s); 0 writes every step.
+    pub force_interval: f64,
+    /// Interval between particle snapshots (s); 0 writes only the first and the last.
+    pub snapshot_interval: f64,
+    /// Topography grid spacing as a fraction of the finest particle spacing.
+    pub topography_resolution: f64,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output {
+            dir: PathBuf::from("out"),
+            force_interval: 2e-8,
+            snapshot_interval: 0.0,
+            topography_resolution: 0.25,
+        }
+    }
+}
+
+/// The rigid spherical indenter and its kinematics (seed §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Indenter {
+    /// Sphere radius R (m). Seed: 200 µm (400 µm diameter).
+    pub radius: f64,
+    /// Penetration depth h_s below the undeformed surface to the sphere's lowest point (m).
+    pub depth: f64,
+    /// Vertical descent speed (m/s).
+    pub descent_speed: f64,
+    /// Horizontal sliding speed along +x (m/s). Seed: 100 m/s.
+    pub slide_speed: f64,
+    /// Sliding distance (m). Seed: 10 R.
+    pub slide_distance: f64,
+    /// x of the descent (m); the specimen's centre line starts at x = 0.
+    pub start_x: f64,
+    /// Gap between the sphere and the surface at t = 0 (m).
+    pub initial_gap: f64,
+    /// Penalty stiffness factor α (k = α M ℓ, `contact` module).
+    pub stiffness: f64,
+    /// Damping ratio ζ of the penalty contact.
+    pub damping: f64,
+    /// Coulomb friction coefficient μ (seed: 0).
+    pub friction: f64,
+    /// Hold time at the bottom before sliding (s).
+    pub dwell: f64,
+}
+
+impl Default for Indenter {
+    fn default() -> Self {
+        Indenter {
+            radius: 200e-6,
+            depth: 60e-6,
+            descent_speed: 100.0,
+            slide_speed: 100.0,
+            slide_distance: 2e-3,
+            start_x: 0.1e-3,
+            initial_gap: 0.0,
+            stiffness: 1.0,
+            damping: 0.1,
+            friction: 0.0,
+            dwell: 0.0,
+        }
+    }
+}
+
+impl Indenter {
+    /// Time of the end of the descent (s).
+    pub fn descent_time(&self) -> f64 {
+        (self.depth + self.initial_gap) / self.descent_speed
+    }
+    /// Time of the end of the slide (s).
+    pub fn end_time(&self) -> f64 {
+        self.descent_time() + self.dwell + self.slide_distance / self.slide_speed
+    }
+}
+
+/// A case as read from a file, with where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedCase {
+    pub case: Case,
+    /// The case file (for messages and relative paths).
+    pub file: PathBuf,
+    /// The effective case text (after overrides), stored with the outputs.
+    pub text: String,
+}
+
+impl LoadedCase {
+    /// Output folder: `out` if given, else the case's `output.dir` relative to the file.
+    pub fn output_dir(&self, out: Option<&Path>) -> PathBuf {
+        match out {
+            Some(p) => p.to_path_buf(),
+            None => {
+                let d = &self.case.output.dir;
+                if d.is_absolute() {
+                    d.clone()
+                } else {
+                    self.file.parent().unwrap_or(Path::new(".")).join(d)
+                }
+            }
+        }
+    }
+}
+
+/// Read, override, parse and validate a case file.
+///
+/// `overrides` are `key.path=value` items (`value` in TOML syntax, bare words taken as
+/// strings), applied before parsing so that they are checked like the file itself.
+pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedCase, CaseError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    parse(&text, &file, overrides).map(|(case, text)| LoadedCase {
+        case,
+        file: path.to_path_buf(),
+        text,
+    })
+}
+
+/// Parse and validate case text (see [`load`]); returns the case and the effective text.
+pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<(Case, String), CaseError> {
+    // first pass on the file's own text so that errors point at its lines
+    let mut value: toml::Table = toml::from_str(text).map_err(|e| CaseError::Parse {
+        file: file.to_string(),
+        message: e.to_string(),
+    })?;
+    let effective = if overrides.is_empty() {
+        text.to_string()
+    } else {
+        for item in overrides {
+            apply_override(&mut value, item).map_err(|why| CaseError::Override {
+                file: file.to_string(),
+                item: item.clone(),
+                why,
+            })?;
+        }
+        toml::to_string(&value).map_err(|e| CaseError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?
+    };
+    let case: Case = toml::from_str(&effective).map_err(|e| CaseError::Parse {
+        file: if overrides.is_empty() {
+            file.to_string()
+        } else {
+            format!("{file} (after --set overrides)")
+        },
+        message: e.to_string(),
+    })?;
+    case.validate(file)?;
+    Ok((case, effective))
+}
+
+fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), String> {
+    let (key, raw) = item
+        .split_once('=')
+        .ok_or_else(|| "expected key.path=value".to_string())?;
+    let key = key.trim();
+    let raw = raw.trim();
+    if key.is_empty() {
+        return Err("empty key".into());
+    }
+    // parse the value as TOML; a bare word is a string
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut cur = table;
+    for (k, part) in parts.iter().enumerate() {
+        if k + 1 == parts.len() {
+            cur.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("`{part}` is not a table"))?;
+    }
+    Ok(())
+}
+
+impl Case {
+    /// Check physically impossible values; the error names the key and the reason.
+    pub fn validate(&self, file: &str) -> Result<(), CaseError> {
+        let bad = |key: &str, value: f64, why: &str| CaseError::Invalid {
+            file: file.to_string(),
+            key: key.to_string(),
+            value: format!("{value}"),
+            why: why.to_string(),
+        };
+        self.material.validate().map_err(|e| CaseError::Invalid {
+            file: file.to_string(),
+            key: "material".into(),
+            value: String::new(),
+            why: e.to_string(),
+        })?;
+        self.specimen.validate().map_err(|e| CaseError::Invalid {
+            file: file.to_string(),
+            key: "specimen".into(),
+            value: String::new(),
+            why: e.to_string(),
+        })?;
+        self.solver.validate().map_err(|e| CaseError::Invalid {
+            file: file.to_string(),
+            key: "solver".into(),
+            value: String::new(),
+            why: e.to_string(),
+        })?;
+        let ind = &self.indenter;
+        let pos = |key: &str, v: f64| -> Result<(), CaseError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v, "must be finite and > 0"))
+            }
+        };
+        let nonneg = |key: &str, v: f64| -> Result<(), CaseError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v, "must be finite and >= 0"))
+            }
+        };
+        pos("indenter.radius", ind.radius)?;
+        pos("indenter.depth", ind.depth)?;
+        pos("indenter.descent_speed", ind.descent_speed)?;
+        pos("indenter.slide_speed", ind.slide_speed)?;
+        nonneg("indenter.slide_distance", ind.slide_distance)?;
+        nonneg("indenter.initial_gap", ind.initial_gap)?;
+        pos("indenter.stiffness", ind.stiffness)?;
+        nonneg("indenter.damping", ind.damping)?;
+        nonneg("indenter.friction", ind.friction)?;
+        nonneg("indenter.dwell", ind.dwell)?;
+        if !ind.start_x.is_finite() {
+            return Err(bad("indenter.start_x", ind.start_x, "must be finite"));
+        }
+        if ind.depth >= ind.radius {
+            return Err(bad(
+                "indenter.depth",
+                ind.depth,
+                "must be smaller than the indenter radius",
+            ));
+        }
+        let cp = self.material.elastic.p_wave_speed();
+        if ind.slide_speed >= 0.5 * cp || ind.descent_speed >= 0.5 * cp {
+            return Err(bad(
+                "indenter.slide_speed",
+                ind.slide_speed.max(ind.descent_speed),
+                "must be well below the P-wave speed (< c_p/2)",
+            ));
+        }
+        let sp = &self.specimen;
+        if ind.start_x < 0.0 || ind.start_x + ind.slide_distance > sp.scratch_length {
+            return Err(bad(
+                "indenter.slide_distance",
+                ind.slide_distance,
+                "the slide from start_x must stay on the specimen's centre line [0, specimen.scratch_length]",
+            ));
+        }
+        if ind.radius > sp.total_radius {
+            return Err(bad(
+                "indenter.radius",
+                ind.radius,
+                "must be smaller than specimen.total_radius",
+            ));
+        }
+        let o = &self.output;
+        nonneg("output.force_interval", o.force_interval)?;
+        nonneg("output.snapshot_interval", o.snapshot_interval)?;
+        pos("output.topography_resolution", o.topography_resolution)?;
+        Ok(())
+    }
+}
