@@ -202,9 +202,13 @@ impl ScratchRun {
         let ny = (2.0 * half_w / res).ceil() as usize + 1;
         let p = &self.sim.particles;
         let zmin = self.surface_z - ind.depth - 4.0 * self.finest_spacing;
+        // the grid lies over the refined core; coarser hull particles (outside it) would only
+        // widen the search bins
+        let fine = 1.5 * self.finest_spacing;
         let sel: Vec<usize> = (0..p.len())
             .filter(|&i| {
                 p.active[i]
+                    && (p.mass[i] / p.rho[i]).cbrt() <= fine
                     && p.x[i][2] > zmin
                     && p.x[i][0] > x0 - 4.0 * self.finest_spacing - 2.0 * p.h[i]
                     && p.x[i][0] < x1 + 4.0 * self.finest_spacing + 2.0 * p.h[i]

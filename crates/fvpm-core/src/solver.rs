@@ -10,9 +10,12 @@
 //! f_ij^diss = ½|β_ij| [Z_p (Δv·n)n + Z_s (Δv − (Δv·n)n)],  n = β_ij/|β_ij|                   (S5)
 //! ```
 //!
-//! * S2 is the renormalised gradient: exact for linear velocity fields wherever M_i is
-//!   invertible (every particle with neighbours on enough sides); where M_i is badly
-//!   conditioned it falls back to the Green–Gauss form G_i/V_i (C_i = I).
+//! * S2 is the renormalised gradient: exact for linear velocity fields on every interior
+//!   particle (no exposed area) whose M_i is well conditioned. Free-surface particles and
+//!   badly conditioned ones use the Green–Gauss form G_i/V_i (C_i = I): on a free surface
+//!   the one-sided renormalisation doubles C_i, which stiffens the particle and halves the
+//!   stable time step (measured), while Green–Gauss is the cell-centred finite-volume
+//!   treatment of a traction-free face.
 //! * S1 is the force that is work-conjugate to S2: Σ_i v_i·f_i = −Σ_i V_i σ_i : L_i exactly,
 //!   so the semi-discrete scheme conserves energy (the central flux σ̄·β with a corrected
 //!   gradient does not: it gained 7.6 % energy in 10 periods of a vibrating bar). Where
@@ -61,8 +64,14 @@ pub struct SolverOptions {
     pub alpha_s: f64,
     /// Reconstruct the velocity jump linearly before the dissipation (second order).
     pub muscl: bool,
+    /// κ: with MUSCL, only the part of the reconstructed jump |Δv_rec| beyond κ times the
+    /// jump explained by the gradients is dissipated (0: all of it).
+    pub smooth_threshold: f64,
     /// Use the renormalised velocity gradient G M⁻¹ (exact for linear fields).
     pub corrected_gradient: bool,
+    /// Largest ‖C_i‖∞ of the gradient correction C_i = V_i M_i⁻ᵀ; beyond it C_i is blended
+    /// toward I (it scales the stable time step down by the same factor).
+    pub max_correction: f64,
     /// Verlet skin of the neighbour list, as a fraction of the smallest half-width.
     pub skin_fraction: f64,
     /// Stop when a particle is faster than this multiple of its P-wave speed.
@@ -73,6 +82,17 @@ pub struct SolverOptions {
     pub gravity: [f64; 3],
     /// Delete particles whose Johnson–Cook damage reaches 1.
     pub damage_deletion: bool,
+    /// Relative tie-break of the half-widths (h_i ← h_i(1 + ε u_i), u_i ∈ [−1, 1) a fixed hash
+    /// of the particle index): exactly coincident faces (every lattice) flip order
+    /// discontinuously as soon as particles move ("chatter"), which pumps energy into the
+    /// solution (a vibrating bar gained 2.6 % in 10 periods at CFL 0.5, and ran away at CFL
+    /// 1); a 1e-3 tie-break removes it (docs/solver-study.md). 0 keeps h as given.
+    pub h_tiebreak: f64,
+    /// Recompute V, Γ, B every k steps (1: every step). In between, the lagged geometry
+    /// is used as it is: every identity still holds exactly for the lagged boxes, so
+    /// momentum stays conserved; the cost is an O(strain increment) error in the areas
+    /// (`docs/validation.md` measures it). Deletions always trigger a recompute.
+    pub geometry_interval: u32,
 }
 
 impl Default for SolverOptions {
@@ -83,12 +103,16 @@ impl Default for SolverOptions {
             alpha_p: 0.5,
             alpha_s: 0.5,
             muscl: true,
+            smooth_threshold: 1.0,
             corrected_gradient: true,
+            max_correction: 4.0,
             skin_fraction: 0.1,
             max_speed_factor: 1.0,
             energy_error_limit: 0.25,
             gravity: [0.0; 3],
             damage_deletion: true,
+            geometry_interval: 1,
+            h_tiebreak: 1e-3,
         }
     }
 }
@@ -128,6 +152,22 @@ impl SolverOptions {
                 self.energy_error_limit,
                 "must be >= 0",
             );
+        }
+        if !(self.smooth_threshold.is_finite() && self.smooth_threshold >= 0.0) {
+            return bad(
+                "smooth_threshold",
+                self.smooth_threshold,
+                "must be finite and >= 0",
+            );
+        }
+        if !(self.max_correction.is_finite() && self.max_correction >= 1.0) {
+            return bad("max_correction", self.max_correction, "must be >= 1");
+        }
+        if !(self.h_tiebreak.is_finite() && (0.0..0.1).contains(&self.h_tiebreak)) {
+            return bad("h_tiebreak", self.h_tiebreak, "must be in [0, 0.1)");
+        }
+        if self.geometry_interval == 0 {
+            return bad("geometry_interval", 0.0, "must be at least 1");
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");
@@ -385,6 +425,14 @@ struct MatConsts {
     rho0: f64,
 }
 
+/// A fixed pseudo-random number in [−1, 1) from an integer (splitmix64 finaliser).
+fn hash_unit(i: u64) -> f64 {
+    let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+}
+
 /// Deterministic sum: fixed chunks in parallel, combined in order.
 fn det_sum<F: Fn(usize) -> f64 + Sync>(n: usize, f: F) -> f64 {
     const CHUNK: usize = 4096;
@@ -521,10 +569,17 @@ impl Simulation {
                 Kind::Free => {}
             }
         }
+        let tie = setup.options.h_tiebreak;
+        let h: Vec<f64> = setup
+            .h
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| h * (1.0 + tie * hash_unit(i as u64)))
+            .collect();
         let particles = Particles {
             x: setup.x.clone(),
             v,
-            h: setup.h.clone(),
+            h,
             mass: vec![0.0; n],
             rho,
             pressure: vec![0.0; n],
@@ -655,42 +710,60 @@ impl Simulation {
 
     /// Largest stable step at Courant number `cfl` for the current state.
     pub fn stable_dt(&self, cfl: f64) -> f64 {
+        let per = self.particle_dt();
+        let mut dt = per.iter().cloned().fold(f64::INFINITY, f64::min) * cfl;
+        if !dt.is_finite() {
+            dt = 0.0;
+        }
+        dt
+    }
+
+    /// The particle that limits the time step and its (ℓ, λ, |v|), for diagnostics.
+    pub fn dt_limiter(&self) -> Option<(usize, f64, f64, f64)> {
+        let per = self.particle_dt();
+        let (i, _) = per.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+        let (ell, lam) = self.particle_length_and_stiffening(i);
+        let v = dot(self.particles.v[i], self.particles.v[i]).sqrt();
+        Some((i, ell, lam, v))
+    }
+
+    fn particle_length_and_stiffening(&self, i: usize) -> (f64, f64) {
+        let mut sb = 0.0;
+        for e in self.nb.row(i) {
+            let b = self.geo.beta(&self.nb, e);
+            sb += dot(b, b).sqrt();
+        }
+        sb += dot(self.geo.boundary[i], self.geo.boundary[i]).sqrt();
+        let ell = if sb > 0.0 {
+            2.0 * self.geo.volume[i] / sb
+        } else {
+            f64::INFINITY
+        };
+        let lam = self.correction[i]
+            .iter()
+            .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+            .fold(1.0, f64::max);
+        (ell, lam)
+    }
+
+    /// Per-particle stable step at Courant number 1 (∞ for inactive particles).
+    fn particle_dt(&self) -> Vec<f64> {
         let p = &self.particles;
         let n = p.len();
-        let per: Vec<f64> = (0..n)
+        (0..n)
             .into_par_iter()
             .map(|i| {
                 if !p.active[i] {
                     return f64::INFINITY;
                 }
-                let mut sb = 0.0;
-                for e in self.nb.row(i) {
-                    let b = self.geo.beta(&self.nb, e);
-                    sb += dot(b, b).sqrt();
-                }
-                sb += dot(self.geo.boundary[i], self.geo.boundary[i]).sqrt();
-                if sb <= 0.0 {
-                    return f64::INFINITY;
-                }
-                let ell = 2.0 * self.geo.volume[i] / sb;
+                let (ell, _lam) = self.particle_length_and_stiffening(i);
                 let c = self.consts[p.material[i] as usize].cp;
-                // the corrected gradient stiffens particles with one-sided stencils
-                // (C_i = V_i M_i⁻ᵀ, dimensionless, has entries up to 2 at free surfaces):
-                // the signal speed there is scaled by λ_i = max(1, ‖C_i‖∞)
-                let lam = self.correction[i]
-                    .iter()
-                    .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
-                    .fold(1.0, f64::max);
-                ell / (lam * (c + dot(p.v[i], p.v[i]).sqrt()))
+                // ℓ_i = 2V_i/Σ|β|. No extra factor for the corrected gradient's C_i: the
+                // scheme was measured stable to C ≈ 1 with free surfaces and C_i up to ~6
+                // (docs/solver-study.md §2)
+                ell / (c + dot(p.v[i], p.v[i]).sqrt())
             })
-            .collect();
-        let mut dt = per.iter().cloned().fold(f64::INFINITY, f64::min) * cfl;
-        // the penalty contact must not limit the step: its ω = √(k/m) is kept ≤ c_p/ℓ by
-        // the stiffness rule in `contact`, so the same bound covers it.
-        if !dt.is_finite() {
-            dt = 0.0;
-        }
-        dt
+            .collect()
     }
 
     fn update_geometry(&mut self, force_rebuild: bool) {
@@ -717,6 +790,7 @@ impl Simulation {
         let nb = &self.nb;
         let geo = &self.geo;
         let corrected = self.options.corrected_gradient;
+        let max_corr = self.options.max_correction;
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -752,25 +826,49 @@ impl Simulation {
                 } else {
                     None
                 };
-                match inv {
-                    // L = G M⁻¹, C = V M⁻ᵀ
-                    Some(mi) => {
-                        for a in 0..3 {
-                            for c in 0..3 {
-                                l[a][c] =
-                                    g[a][0] * mi[0][c] + g[a][1] * mi[1][c] + g[a][2] * mi[2][c];
-                                corr[a][c] = vol * mi[c][a];
+                // C_i = V_i M_i⁻ᵀ, blended toward I where its norm exceeds λ_max (one-sided
+                // stencils): C' = I + θ(C − I) keeps ‖C'‖∞ ≤ λ_max. Any C_i keeps the scheme
+                // energy-conjugate as long as L_i = G_i C_iᵀ/V_i and the force (S1) use the same.
+                if let Some(mi) = inv {
+                    let mut c: Mat3 =
+                        std::array::from_fn(|a| std::array::from_fn(|b| vol * mi[b][a]));
+                    let norm = c
+                        .iter()
+                        .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+                        .fold(0.0, f64::max);
+                    if norm > max_corr {
+                        let dev = c
+                            .iter()
+                            .enumerate()
+                            .map(|(a, r)| {
+                                r.iter()
+                                    .enumerate()
+                                    .map(|(b, v)| (v - if a == b { 1.0 } else { 0.0 }).abs())
+                                    .sum::<f64>()
+                            })
+                            .fold(0.0, f64::max);
+                        let theta = if dev > 0.0 {
+                            ((max_corr - 1.0) / dev).min(1.0)
+                        } else {
+                            1.0
+                        };
+                        for (a, row) in c.iter_mut().enumerate() {
+                            for (b, v) in row.iter_mut().enumerate() {
+                                let id = if a == b { 1.0 } else { 0.0 };
+                                *v = id + theta * (*v - id);
                             }
                         }
                     }
-                    // Green–Gauss L = G / V, C = I
-                    None => {
-                        if vol > 0.0 {
-                            for a in 0..3 {
-                                for c in 0..3 {
-                                    l[a][c] = g[a][c] / vol;
-                                }
-                            }
+                    *corr = c;
+                }
+                // L = G Cᵀ / V (= G M⁻¹ when unblended, G/V when C = I)
+                if vol > 0.0 {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            l[a][b] = (g[a][0] * corr[b][0]
+                                + g[a][1] * corr[b][1]
+                                + g[a][2] * corr[b][2])
+                                / vol;
                         }
                     }
                 }
@@ -848,10 +946,19 @@ impl Simulation {
                     ];
                     // limiter: the reconstructed jump keeps the sense of the raw jump and
                     // is no larger, so the dissipation never adds energy
+                    // and only the part of the residual jump beyond κ times the jump the
+                    // gradients explain is dissipated, so smooth fields are left alone
                     let d2 = dot(dv, dv);
                     let rd = dot(rec, dv);
+                    let pred = [
+                        0.5 * (ri[0] + rj[0]),
+                        0.5 * (ri[1] + rj[1]),
+                        0.5 * (ri[2] + rj[2]),
+                    ];
                     let phi = if d2 > 0.0 && rd > 0.0 {
-                        (rd / d2).min(1.0)
+                        let excess =
+                            dot(rec, rec).sqrt() - opts.smooth_threshold * dot(pred, pred).sqrt();
+                        (excess / d2.sqrt()).clamp(0.0, (rd / d2).min(1.0))
                     } else {
                         0.0
                     };
@@ -1052,6 +1159,7 @@ impl Simulation {
             self.time,
             self.dt,
             self.tools.clone(),
+            self.step,
         );
         match self.try_step() {
             Ok(()) => Ok(()),
@@ -1064,6 +1172,7 @@ impl Simulation {
                     self.time,
                     self.dt,
                     self.tools,
+                    self.step,
                 ) = backup;
                 self.update_geometry(true);
                 Err(e)
@@ -1092,7 +1201,9 @@ impl Simulation {
         for t in self.tools.iter_mut() {
             t.advance(self.time, dt);
         }
-        self.update_geometry(false);
+        if step % u64::from(self.options.geometry_interval) == 0 {
+            self.update_geometry(false);
+        }
         // strain rates at v^{n+1/2}, stress update
         self.compute_velocity_gradient();
         let (wp, failed) = self.update_stress(dt);
@@ -1140,34 +1251,38 @@ impl Simulation {
     fn check(&self, step: u64) -> Result<(), SolverError> {
         let p = &self.particles;
         let factor = self.options.max_speed_factor;
-        let bad = (0..p.len()).into_par_iter().find_first(|&i| {
-            p.active[i]
-                && (p.x[i].iter().chain(&p.v[i]).any(|c| !c.is_finite())
-                    || p.s[i].iter().any(|c| !c.is_finite())
-                    || !p.pressure[i].is_finite()
-                    || !p.rho[i].is_finite()
-                    || !p.eps_p[i].is_finite())
-        });
-        if let Some(i) = bad {
-            let quantity = if p.x[i].iter().any(|c| !c.is_finite()) {
-                "position"
-            } else if p.v[i].iter().any(|c| !c.is_finite()) {
-                "velocity"
-            } else if p.s[i].iter().any(|c| !c.is_finite()) {
-                "deviatoric stress"
-            } else if !p.pressure[i].is_finite() {
-                "pressure"
-            } else if !p.rho[i].is_finite() {
-                "density"
-            } else {
-                "plastic strain"
-            };
-            return Err(SolverError::NonFinite {
-                step,
-                particle: i,
-                id: p.id[i],
-                quantity,
-            });
+        // quantities in the order a blow-up spreads (a bad velocity moves its own particle
+        // first, then poisons its neighbours' forces), so the error names the source
+        type Probe<'a> = (&'static str, Box<dyn Fn(usize) -> bool + Sync + 'a>);
+        let probes: [Probe; 6] = [
+            (
+                "position",
+                Box::new(|i| p.x[i].iter().any(|c| !c.is_finite())),
+            ),
+            (
+                "velocity",
+                Box::new(|i| p.v[i].iter().any(|c| !c.is_finite())),
+            ),
+            (
+                "deviatoric stress",
+                Box::new(|i| p.s[i].iter().any(|c| !c.is_finite())),
+            ),
+            ("pressure", Box::new(|i| !p.pressure[i].is_finite())),
+            ("density", Box::new(|i| !p.rho[i].is_finite())),
+            ("plastic strain", Box::new(|i| !p.eps_p[i].is_finite())),
+        ];
+        for (quantity, bad) in &probes {
+            if let Some(i) = (0..p.len())
+                .into_par_iter()
+                .find_first(|&i| p.active[i] && bad(i))
+            {
+                return Err(SolverError::NonFinite {
+                    step,
+                    particle: i,
+                    id: p.id[i],
+                    quantity,
+                });
+            }
         }
         let fast = (0..p.len()).into_par_iter().find_first(|&i| {
             p.active[i] && {

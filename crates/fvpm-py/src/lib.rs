@@ -9,6 +9,13 @@
 //! - `fvpm.FvpmError` (subclass of `Exception`) is the base of every error raised here.
 //! - `fvpm.FvpmInputError(FvpmError, ValueError)` is raised for bad input (wrong shapes,
 //!   non-finite positions, non-positive half-widths, ...), so `except ValueError` works.
+//! - `fvpm.FvpmInstabilityError(FvpmError)` is raised when a simulation stops on a numerical
+//!   instability (the core's `SolverError`: non-finite state, a particle faster than its
+//!   P-wave speed, energy drift, an isolated particle); the state stays at the last good step.
+//! - A case that cannot be parsed or is physically impossible raises `FvpmInputError` with
+//!   the core's message (file, line and column, key, reason).
+//! - File-system errors (a case file that cannot be read, an output folder that cannot be
+//!   written) raise `OSError` (its errno subclass, e.g. `FileNotFoundError`) with the path.
 //! - Any other failure of the core (a panic: a bug) is raised as a plain `FvpmError` that
 //!   carries the panic message, never as a crash of the interpreter.
 //!
@@ -19,14 +26,19 @@
 //! module does not link libpython. Plain cargo builds of this crate (e.g. `cargo test
 //! --workspace`, `cargo clippy --workspace`) link libpython instead and so work as well.
 
+mod simulation;
+
 use std::any::Any;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::PathBuf;
 
+use fvpm_core::case::CaseError;
+use fvpm_core::solver::SolverError;
 use fvpm_core::{GeometryError, PairGeometry};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::exceptions::{PyException, PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyString, PyTuple, PyType};
@@ -39,12 +51,22 @@ create_exception!(
      caller's fault (an internal error of fvpm-core)."
 );
 
+create_exception!(
+    fvpm,
+    FvpmInstabilityError,
+    FvpmError,
+    "A simulation stopped on a numerical instability (non-finite state, a particle faster \
+     than its P-wave speed, energy-balance drift, a particle that lost all its neighbours). \
+     The message names the step and the particle; the simulation stays at the last good step."
+);
+
 /// `FvpmInputError(FvpmError, ValueError)`: created once per interpreter (two bases, so not
 /// expressible with `create_exception!`).
 static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 const INPUT_ERROR_DOC: &str = "Bad input to an fvpm function: wrong shape or length, \
-     non-finite coordinates, non-positive half-widths. Subclass of both FvpmError and ValueError.";
+     non-finite coordinates, non-positive half-widths, a case that cannot be parsed or is \
+     physically impossible. Subclass of both FvpmError and ValueError.";
 
 fn input_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
     INPUT_ERROR
@@ -65,7 +87,7 @@ fn input_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
 }
 
 /// Everything that can go wrong in a binding; turned into a Python exception in one place.
-enum BindingError {
+pub(crate) enum BindingError {
     /// An argument could not be converted to a float64 numpy array (`source` is numpy's error).
     Conversion {
         argument: &'static str,
@@ -75,6 +97,24 @@ enum BindingError {
     Shape(String),
     /// The core rejected the input.
     Geometry(GeometryError),
+    /// A bad case file, override or case dict (the core's message names file, line, key).
+    Case(CaseError),
+    /// A value given to a binding (not a case key) is unusable: the message says why.
+    Value(String),
+    /// The scene of a valid case could not be built (`ScratchRun::new`).
+    Setup { file: String, message: String },
+    /// The solver stopped (an instability during a step); `context` says where it stays.
+    Solver {
+        source: SolverError,
+        context: String,
+    },
+    /// A file could not be written or read.
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A Python exception raised along the way (KeyboardInterrupt, conversion errors).
+    Python(PyErr),
     /// The core panicked or returned inconsistent arrays: a bug in fvpm, not in the input.
     Internal(String),
 }
@@ -102,14 +142,56 @@ impl From<BindingError> for PyErr {
                     | GeometryError::BadHalfWidth { .. }
                     | GeometryError::TooManyParticles { .. }),
                 ) => input(e.to_string()),
+                BindingError::Case(CaseError::Read { file, source }) => {
+                    os_error(&PathBuf::from(file), &source)
+                }
+                BindingError::Case(
+                    e @ (CaseError::Parse { .. }
+                    | CaseError::Override { .. }
+                    | CaseError::Invalid { .. }),
+                ) => input(e.to_string()),
+                BindingError::Value(msg) => input(msg),
+                BindingError::Setup { file, message } => input(format!("{file}: {message}")),
+                // Exhaustive on purpose: a new solver error must be classified here.
+                BindingError::Solver { source, context } => {
+                    let msg = format!("{source}{context}");
+                    match source {
+                        SolverError::NonFinite { .. }
+                        | SolverError::TooFast { .. }
+                        | SolverError::EnergyDrift { .. }
+                        | SolverError::Isolated { .. } => FvpmInstabilityError::new_err(msg),
+                        SolverError::BadOption { .. }
+                        | SolverError::BadSetup(_)
+                        | SolverError::Material { .. }
+                        | SolverError::TimeStepTooLarge { .. } => FvpmError::new_err(msg),
+                    }
+                }
+                BindingError::Io { path, source } => os_error(&path, &source),
+                BindingError::Python(e) => e,
                 BindingError::Internal(msg) => FvpmError::new_err(msg),
             }
         })
     }
 }
 
+impl From<PyErr> for BindingError {
+    fn from(err: PyErr) -> Self {
+        BindingError::Python(err)
+    }
+}
+
+/// `OSError(errno, message, path)`: Python picks the errno's subclass (FileNotFoundError,
+/// PermissionError, ...) and shows the path.
+fn os_error(path: &std::path::Path, source: &std::io::Error) -> PyErr {
+    let shown = path.display().to_string();
+    match source.raw_os_error() {
+        Some(code) => PyOSError::new_err((code, source.to_string(), shown)),
+        None => PyOSError::new_err(format!("{shown}: {source}")),
+    }
+}
+
 /// `numpy.asarray(obj, dtype=numpy.float64)`, as an n-dimensional float64 array.
-fn as_f64_array<'py>(
+pub(crate) fn as_f64_array<'py>(
     obj: &Bound<'py, PyAny>,
     argument: &'static str,
 ) -> Result<Bound<'py, PyArrayDyn<f64>>, BindingError> {
@@ -124,7 +206,7 @@ fn as_f64_array<'py>(
     convert().map_err(|source| BindingError::Conversion { argument, source })
 }
 
-fn shape_text(shape: &[usize]) -> String {
+pub(crate) fn shape_text(shape: &[usize]) -> String {
     match shape {
         [n] => format!("({n},)"),
         _ => {
@@ -166,7 +248,7 @@ fn read_half_widths(obj: &Bound<'_, PyAny>) -> Result<Vec<f64>, BindingError> {
     Ok(ro.as_array().iter().copied().collect())
 }
 
-fn panic_message(payload: &(dyn Any + Send)) -> String {
+pub(crate) fn panic_message(payload: &(dyn Any + Send)) -> String {
     let what = if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_owned()
     } else if let Some(s) = payload.downcast_ref::<String>() {
@@ -188,7 +270,7 @@ where
         .map_err(BindingError::Geometry)
 }
 
-fn rows_to_array<'py, const K: usize, T: Copy, U: numpy::Element>(
+pub(crate) fn rows_to_array<'py, const K: usize, T: Copy, U: numpy::Element>(
     py: Python<'py>,
     rows: &[[T; K]],
     convert: impl Fn(T) -> U,
@@ -311,7 +393,12 @@ fn _fvpm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", PyString::new(py, env!("CARGO_PKG_VERSION")))?;
     m.add("FvpmError", py.get_type::<FvpmError>())?;
     m.add("FvpmInputError", input_error_type(py)?)?;
+    m.add(
+        "FvpmInstabilityError",
+        py.get_type::<FvpmInstabilityError>(),
+    )?;
     m.add_class::<PyPairGeometry>()?;
     m.add_function(wrap_pyfunction!(box_geometry, m)?)?;
+    simulation::register(m)?;
     Ok(())
 }

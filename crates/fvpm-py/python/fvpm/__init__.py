@@ -3,17 +3,27 @@
 The numerics live in the Rust library ``fvpm-core``; this package is a thin front end
 over it (the native module ``fvpm._fvpm``).
 
+- :class:`Simulation` -- a scratch test (rigid sphere sliding on an elasto-plastic
+  specimen) built from a case file or dict, stepped from Python with the GIL released;
+  its state as read-only numpy arrays, its results written like the ``fvpm`` CLI's.
+- :class:`Indenter` -- a snapshot of the indenter (``Simulation.indenter``).
 - :func:`box_geometry` -- exact particle volumes, interaction vectors and free-surface
   vectors of a cloud of boxes, as numpy arrays (a :class:`PairGeometry`).
-- :class:`FvpmError` -- base class of every error fvpm raises.
-- :class:`FvpmInputError` -- bad input; a subclass of both :class:`FvpmError` and
-  :class:`ValueError`.
+- :class:`FvpmError` -- base class of every error fvpm raises (file-system errors are
+  ``OSError``).
+- :class:`FvpmInputError` -- bad input or a bad case; a subclass of both
+  :class:`FvpmError` and :class:`ValueError`.
+- :class:`FvpmInstabilityError` -- a simulation stopped on a numerical instability; a
+  subclass of :class:`FvpmError`.
 """
 
 from fvpm._fvpm import (
     FvpmError,
     FvpmInputError,
+    FvpmInstabilityError,
+    Indenter,
     PairGeometry,
+    Simulation,
     __version__,
     box_geometry,
 )
@@ -21,7 +31,10 @@ from fvpm._fvpm import (
 __all__ = [
     "FvpmError",
     "FvpmInputError",
+    "FvpmInstabilityError",
+    "Indenter",
     "PairGeometry",
+    "Simulation",
     "__version__",
     "box_geometry",
 ]

@@ -1,11 +1,22 @@
 """Type stubs of the native module fvpm._fvpm (built from crates/fvpm-py/src/lib.rs)."""
 
-from typing import final
+import os
+from collections.abc import Mapping
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "FvpmError", "FvpmInputError", "PairGeometry", "box_geometry"]
+__all__ = [
+    "__version__",
+    "FvpmError",
+    "FvpmInputError",
+    "FvpmInstabilityError",
+    "Indenter",
+    "PairGeometry",
+    "Simulation",
+    "box_geometry",
+]
 
 __version__: str
 
@@ -17,7 +28,14 @@ class FvpmError(Exception):
     """
 
 class FvpmInputError(FvpmError, ValueError):
-    """Bad input to an fvpm function (subclass of both FvpmError and ValueError)."""
+    """Bad input to an fvpm function or a bad case (subclass of FvpmError and ValueError)."""
+
+class FvpmInstabilityError(FvpmError):
+    """A simulation stopped on a numerical instability.
+
+    The message (the core's) names the step and the particle; the simulation stays at the
+    last good step.
+    """
 
 @final
 class PairGeometry:
@@ -58,3 +76,151 @@ def box_geometry(
             half-widths that are not finite and > 0.
         FvpmError: an internal error of fvpm.
     """
+
+@final
+class Indenter:
+    """A snapshot of the indenter (a rigid sphere), from :attr:`Simulation.indenter`.
+
+    ``force`` is the force of the specimen on the indenter at the last step (N);
+    ``load`` = (L, F, lateral) = (force_z, -force_x, force_y).
+    """
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        """Centre of the sphere (m)."""
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        """Velocity (m/s): over the last step on the case's path, the set one if manual."""
+    @property
+    def force(self) -> tuple[float, float, float]:
+        """Force of the specimen on the indenter at the last step (N)."""
+    @property
+    def load(self) -> tuple[float, float, float]:
+        """(L, F, lateral) in N: normal load (+z), tangential force (-x), lateral (+y)."""
+    @property
+    def radius(self) -> float:
+        """Sphere radius R (m)."""
+    @property
+    def motion(self) -> str:
+        """``"path"`` (the case's descent and slide) or ``"manual"`` (after set_indenter)."""
+    def __repr__(self) -> str: ...
+
+@final
+class Simulation:
+    """A scratch simulation (rigid sphere in an elasto-plastic specimen) of fvpm-core.
+
+    Build it with :meth:`from_toml` or ``Simulation(case_dict)``, advance it with
+    :meth:`step` or :meth:`run` (the GIL is released; Ctrl-C raises KeyboardInterrupt
+    between chunks of steps), read its state through the properties, steer the indenter
+    with :meth:`set_indenter`, and write the CLI's outputs with :meth:`save`.
+
+    Array properties return a fresh read-only numpy copy of the current state at each
+    access (N slots: deleted particles keep theirs, with ``active`` False).
+    """
+
+    def __new__(
+        cls, case: Mapping[str, Any], overrides: Mapping[str, Any] | None = None
+    ) -> Simulation:
+        """Build from a dict with the TOML structure of a case file (missing keys default).
+
+        Raises:
+            FvpmInputError: (a ValueError) an unknown key, a wrong type, an impossible
+                value (the message names the key), a value TOML cannot express (None).
+        """
+    @staticmethod
+    def from_toml(
+        path: str | os.PathLike[str], overrides: Mapping[str, Any] | None = None
+    ) -> Simulation:
+        """Build from a case file, with ``{"key.path": value}`` overrides (like ``--set``).
+
+        Raises:
+            FvpmInputError: (a ValueError) the core's message: file, line/column, key.
+            OSError: the file cannot be read.
+        """
+    def step(self, n: int = 1) -> None:
+        """Advance by exactly n steps (also past end_time).
+
+        Raises:
+            FvpmInstabilityError: the state stays at the last good step.
+        """
+    def run(self, until: float | None = None) -> int:
+        """Advance until time ``until`` (s; default end_time); returns the steps taken.
+
+        Raises:
+            FvpmInstabilityError: the state stays at the last good step.
+        """
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+    @property
+    def dt(self) -> float:
+        """The next time step (s)."""
+    @property
+    def steps(self) -> int:
+        """Completed steps."""
+    @property
+    def finished(self) -> bool:
+        """True once time >= end_time."""
+    @property
+    def end_time(self) -> float:
+        """End of the case's descent, dwell and slide (s)."""
+    @property
+    def particle_count(self) -> int:
+        """Number of particle slots N (deleted particles included)."""
+    @property
+    def wall_seconds(self) -> float:
+        """Wall time spent building the scene and stepping (s)."""
+    @property
+    def case_text(self) -> str:
+        """The effective case (TOML text, after overrides)."""
+    @property
+    def positions(self) -> npt.NDArray[np.float64]:
+        """Positions (m), shape (N, 3), read-only copy."""
+    @property
+    def velocities(self) -> npt.NDArray[np.float64]:
+        """Velocities (m/s), shape (N, 3), read-only copy."""
+    @property
+    def stress(self) -> npt.NDArray[np.float64]:
+        """Cauchy stress s - p I (Pa), shape (N, 6): xx, yy, zz, xy, yz, zx; read-only copy."""
+    @property
+    def plastic_strain(self) -> npt.NDArray[np.float64]:
+        """Equivalent plastic strain, shape (N,), read-only copy."""
+    @property
+    def damage(self) -> npt.NDArray[np.float64]:
+        """Johnson-Cook damage (failure at 1), shape (N,), read-only copy."""
+    @property
+    def volumes(self) -> npt.NDArray[np.float64]:
+        """Volumes m/rho (m^3), shape (N,), read-only copy."""
+    @property
+    def active(self) -> npt.NDArray[np.bool_]:
+        """False for deleted particles, shape (N,), read-only copy."""
+    @property
+    def ids(self) -> npt.NDArray[np.uint64]:
+        """Stable particle identifiers, shape (N,), uint64, read-only copy."""
+    @property
+    def indenter(self) -> Indenter:
+        """A snapshot of the indenter now."""
+    def set_indenter(
+        self,
+        *,
+        position: npt.ArrayLike | None = None,
+        velocity: npt.ArrayLike | None = None,
+    ) -> None:
+        """Switch the indenter to manual motion and set its centre (m) and/or velocity (m/s).
+
+        From then on the centre moves by velocity * dt at every step; a velocity not given
+        keeps its current value (pass (0, 0, 0) to hold the indenter still).
+        """
+    def energies(self) -> dict[str, float]:
+        """Energy books (J): kinetic, elastic, plastic_work, dissipated, external_work,
+        removed, initial, scale, balance, relative_error."""
+    def forces(self) -> npt.NDArray[np.float64]:
+        """Recorded force rows, shape (M, 7): t, x, y, z, L, F, lateral (SI)."""
+    def save(self, dir: str | os.PathLike[str]) -> dict[str, Any]:
+        """Write forces.csv, summary.json, topography.csv, profile.csv, topography.png,
+        particles_final.vtk and case.toml into dir (created); returns the summary.
+
+        Raises:
+            OSError: a folder or file cannot be written.
+        """
+    def __repr__(self) -> str: ...

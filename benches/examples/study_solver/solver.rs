@@ -1,0 +1,1262 @@
+//! Updated-Lagrangian explicit FVPM for elasto-plastic solids (`docs/theory.md` §4).
+//!
+//! Semi-discrete equations, per particle i (seed eqs. 6 and 8):
+//!
+//! ```text
+//! m_i dv_i/dt = Σ_j [½(σ_i C_i + σ_j C_j)·β_ij + f_ij^diss] + F_i^contact + m_i g          (S1)
+//! L_i = G_i M_i⁻¹,  G_i = ½Σ_j (v_j − v_i)⊗β_ij,  M_i = ½Σ_j (x_j − x_i)⊗β_ij,  C_i = V_i M_i⁻ᵀ (S2)
+//! ρ_i ← ρ_i exp(−Δt tr D_i),  p_i = K(ρ_i/ρ0 − 1)                                          (S3)
+//! s_i ← Q s_i Qᵀ + 2GΔt D_i',  Q = (I − ½ΔtW)⁻¹(I + ½ΔtW)   (Hughes–Winget), radial return (S4)
+//! f_ij^diss = ½|β_ij| [Z_p (Δv·n)n + Z_s (Δv − (Δv·n)n)],  n = β_ij/|β_ij|                   (S5)
+//! ```
+//!
+//! * S2 is the renormalised gradient: exact for linear velocity fields wherever M_i is
+//!   invertible (every particle with neighbours on enough sides); where M_i is badly
+//!   conditioned it falls back to the Green–Gauss form G_i/V_i (C_i = I).
+//! * S1 is the force that is work-conjugate to S2: Σ_i v_i·f_i = −Σ_i V_i σ_i : L_i exactly,
+//!   so the semi-discrete scheme conserves energy (the central flux σ̄·β with a corrected
+//!   gradient does not: it gained 7.6 % energy in 10 periods of a vibrating bar). Where
+//!   M_i = V_i I (regular lattice interiors) C_i = I and S1 is the central flux of seed
+//!   eq. 8; with the exact closure Σ_j β_ij + B_i = 0 a uniform stress then gives zero net
+//!   force inside and −σ·B_i at free surfaces. The antisymmetry β_ji = −β_ij makes Σ m v
+//!   conserved to round-off. With `corrected_gradient = false`, C_i = I everywhere and
+//!   L_i = G_i/V_i, which is energy-conjugate too.
+//! * S5 is an acoustic-Riemann (Rusanov-type) traction with impedances Z = α ρ̄ c, applied
+//!   to the velocity jump Δv left after a linear (MUSCL) reconstruction from both sides,
+//!   limited so that it never adds energy. It removes the zero-energy (checkerboard) modes
+//!   of the central flux (theory §4.4) and vanishes for linear velocity fields.
+//!
+//! Time integration is kick–drift–kick leapfrog with one geometry evaluation per step
+//! (theory §4.10); Δt = C · min_i ℓ_i/(c_p,i + |v_i|) with the finite-volume length
+//! ℓ_i = 2V_i/Σ_j|β_ij| (Δx/3 for cubes that tile space, 0.386Δx for the h = 0.75Δx lattice).
+//!
+//! Everything is parallel with rayon as per-particle gathers, and scalar reductions are
+//! summed in a fixed order, so results are bit-identical for any thread count.
+
+use rayon::prelude::*;
+
+use fvpm_core::cloud::Boxes;
+use fvpm_core::contact::{self, Tool};
+use fvpm_core::geometry::{self, Geometry};
+use fvpm_core::material::{
+    self, hughes_winget_update, strain_rate_and_spin, von_mises, Mat3, Material, MaterialError,
+    Sym6,
+};
+use fvpm_core::neighbours::{self, Neighbours};
+
+/// Numerical options of the solver. Defaults were chosen from the validation tests
+/// (`docs/validation.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Courant number C in (0, 1]: Δt = C·min ℓ_i/(c_p + |v_i|).
+    pub cfl: f64,
+    /// Fixed time step (s) instead of the CFL rule; rejected if above the CFL limit at C = 1.
+    pub dt: Option<f64>,
+    /// Normal (P-wave) impedance factor α_p of the Riemann dissipation, ≥ 0.
+    pub alpha_p: f64,
+    /// Tangential (shear-wave) impedance factor α_s of the Riemann dissipation, ≥ 0.
+    pub alpha_s: f64,
+    /// Reconstruct the velocity jump linearly before the dissipation (second order).
+    pub muscl: bool,
+    /// Use the renormalised velocity gradient G M⁻¹ (exact for linear fields).
+    pub corrected_gradient: bool,
+    /// Verlet skin of the neighbour list, as a fraction of the smallest half-width.
+    pub skin_fraction: f64,
+    /// Stop when a particle is faster than this multiple of its P-wave speed.
+    pub max_speed_factor: f64,
+    /// Stop when the relative energy-balance error exceeds this (0 disables).
+    pub energy_error_limit: f64,
+    /// Body force per unit mass (m/s²).
+    pub gravity: [f64; 3],
+    /// Delete particles whose Johnson–Cook damage reaches 1.
+    pub damage_deletion: bool,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            cfl: 0.5,
+            dt: None,
+            alpha_p: 0.5,
+            alpha_s: 0.5,
+            muscl: true,
+            corrected_gradient: true,
+            skin_fraction: 0.1,
+            max_speed_factor: 1.0,
+            energy_error_limit: 0.25,
+            gravity: [0.0; 3],
+            damage_deletion: true,
+        }
+    }
+}
+
+impl SolverOptions {
+    /// Check the ranges; the error names the option.
+    pub fn validate(&self) -> Result<(), SolverError> {
+        let bad = |key: &'static str, value: f64, why: &'static str| {
+            Err(SolverError::BadOption { key, value, why })
+        };
+        if !(self.cfl > 0.0 && self.cfl <= 1.0) {
+            return bad("cfl", self.cfl, "must be in (0, 1]");
+        }
+        if let Some(dt) = self.dt {
+            if !(dt.is_finite() && dt > 0.0) {
+                return bad("dt", dt, "must be finite and > 0");
+            }
+        }
+        for (k, v) in [("alpha_p", self.alpha_p), ("alpha_s", self.alpha_s)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, v, "must be finite and >= 0");
+            }
+        }
+        if !(self.skin_fraction.is_finite() && self.skin_fraction >= 0.0) {
+            return bad(
+                "skin_fraction",
+                self.skin_fraction,
+                "must be finite and >= 0",
+            );
+        }
+        if !(self.max_speed_factor.is_finite() && self.max_speed_factor > 0.0) {
+            return bad("max_speed_factor", self.max_speed_factor, "must be > 0");
+        }
+        if !(self.energy_error_limit.is_finite() && self.energy_error_limit >= 0.0) {
+            return bad(
+                "energy_error_limit",
+                self.energy_error_limit,
+                "must be >= 0",
+            );
+        }
+        if self.gravity.iter().any(|g| !g.is_finite()) {
+            return bad("gravity", f64::NAN, "components must be finite");
+        }
+        Ok(())
+    }
+}
+
+/// How a particle moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Free: follows the momentum balance.
+    Free,
+    /// Fixed: zero velocity, never moves (takes part in the geometry and the fluxes).
+    Fixed,
+    /// Velocity components prescribed by boundary condition g ([`Simulation::groups`]);
+    /// the other components follow the momentum balance.
+    Prescribed(u16),
+}
+
+/// A velocity boundary condition: the components with `mask[a]` are held at
+/// `velocity[a]` (a frictionless roller or symmetry plane holds one component at 0, a
+/// platen moving at speed u holds one component at u).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityBc {
+    pub mask: [bool; 3],
+    pub velocity: [f64; 3],
+}
+
+impl VelocityBc {
+    /// All three components held.
+    pub fn all(velocity: [f64; 3]) -> Self {
+        VelocityBc {
+            mask: [true; 3],
+            velocity,
+        }
+    }
+    /// One component held at `value`, the others free.
+    pub fn component(axis: usize, value: f64) -> Self {
+        let mut b = VelocityBc {
+            mask: [false; 3],
+            velocity: [0.0; 3],
+        };
+        b.mask[axis] = true;
+        b.velocity[axis] = value;
+        b
+    }
+    fn apply(&self, v: &mut [f64; 3]) {
+        for a in 0..3 {
+            if self.mask[a] {
+                v[a] = self.velocity[a];
+            }
+        }
+    }
+}
+
+/// Particle state as a structure of arrays (SI units). Deleted particles keep their slot
+/// with `active = false`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Particles {
+    /// Positions (m).
+    pub x: Vec<[f64; 3]>,
+    /// Velocities (m/s).
+    pub v: Vec<[f64; 3]>,
+    /// Box half-widths (m).
+    pub h: Vec<f64>,
+    /// Masses (kg), constant.
+    pub mass: Vec<f64>,
+    /// Densities (kg/m³).
+    pub rho: Vec<f64>,
+    /// Pressures (Pa), positive in compression.
+    pub pressure: Vec<f64>,
+    /// Deviatoric stresses (Pa), components xx, yy, zz, xy, yz, zx.
+    pub s: Vec<Sym6>,
+    /// Equivalent plastic strains.
+    pub eps_p: Vec<f64>,
+    /// Plastic strain rates of the last step (1/s).
+    pub eps_dot_p: Vec<f64>,
+    /// Johnson–Cook damage D (failure at 1).
+    pub damage: Vec<f64>,
+    /// Material index of each particle into [`Simulation::materials`].
+    pub material: Vec<u16>,
+    /// How each particle moves.
+    pub kind: Vec<Kind>,
+    /// `false` once deleted.
+    pub active: Vec<bool>,
+    /// Stable identifiers.
+    pub id: Vec<u64>,
+}
+
+impl Particles {
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+    /// Cauchy stress σ = s − pI of particle i.
+    pub fn stress(&self, i: usize) -> Sym6 {
+        let (s, p) = (self.s[i], self.pressure[i]);
+        [s[0] - p, s[1] - p, s[2] - p, s[3], s[4], s[5]]
+    }
+}
+
+/// What a caller gives to start a simulation: one entry per particle.
+#[derive(Debug, Clone, Default)]
+pub struct Setup {
+    pub x: Vec<[f64; 3]>,
+    pub h: Vec<f64>,
+    pub v: Vec<[f64; 3]>,
+    pub material: Vec<u16>,
+    pub kind: Vec<Kind>,
+    pub materials: Vec<Material>,
+    /// Velocity boundary conditions named by `Kind::Prescribed`.
+    pub groups: Vec<VelocityBc>,
+    pub tools: Vec<Tool>,
+    pub options: SolverOptions,
+}
+
+/// Energy books (J): every term since the start, so that
+/// kinetic + elastic + plastic + dissipated + removed − external = initial.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energies {
+    pub kinetic: f64,
+    pub elastic: f64,
+    pub plastic_work: f64,
+    pub dissipated: f64,
+    pub external_work: f64,
+    pub removed: f64,
+    pub initial: f64,
+    /// Largest energy scale seen so far (J): max of the initial energy, |external work|,
+    /// kinetic + elastic and the energy dissipated plastically and numerically.
+    pub scale: f64,
+}
+
+impl Energies {
+    /// kinetic + elastic + plastic + dissipated + removed − external − initial.
+    pub fn balance(&self) -> f64 {
+        self.kinetic + self.elastic + self.plastic_work + self.dissipated + self.removed
+            - self.external_work
+            - self.initial
+    }
+    /// |balance| relative to the largest energy scale seen so far.
+    pub fn relative_error(&self) -> f64 {
+        if self.scale > 0.0 {
+            self.balance().abs() / self.scale
+        } else {
+            0.0
+        }
+    }
+
+    fn update_scale(&mut self) {
+        self.scale = self
+            .scale
+            .max(self.initial.abs())
+            .max(self.external_work.abs())
+            .max(self.kinetic + self.elastic)
+            .max(self.plastic_work + self.dissipated + self.removed);
+    }
+}
+
+/// Mass, momentum and energy taken out of the simulation by deleted particles.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Removed {
+    pub count: usize,
+    pub mass: f64,
+    pub momentum: [f64; 3],
+    pub energy: f64,
+}
+
+/// A run that cannot go on, or a setup that cannot start. The state is left at the last
+/// good step.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SolverError {
+    BadOption {
+        key: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+    BadSetup(String),
+    Material {
+        index: usize,
+        source: MaterialError,
+    },
+    TimeStepTooLarge {
+        dt: f64,
+        limit: f64,
+    },
+    NonFinite {
+        step: u64,
+        particle: usize,
+        id: u64,
+        quantity: &'static str,
+    },
+    TooFast {
+        step: u64,
+        particle: usize,
+        id: u64,
+        speed: f64,
+        limit: f64,
+        factor: f64,
+    },
+    EnergyDrift {
+        step: u64,
+        error: f64,
+        limit: f64,
+    },
+    Isolated {
+        step: u64,
+        particle: usize,
+        id: u64,
+    },
+}
+
+/// The solver: particle state, materials, tools, geometry buffers and books.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    pub particles: Particles,
+    pub materials: Vec<Material>,
+    pub groups: Vec<VelocityBc>,
+    pub tools: Vec<Tool>,
+    pub options: SolverOptions,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Completed steps.
+    pub step: u64,
+    /// The next time step (s).
+    pub dt: f64,
+    pub energies: Energies,
+    pub removed: Removed,
+    /// Force of the particles on each tool (N), at the last step.
+    pub tool_forces: Vec<[f64; 3]>,
+    /// Velocity gradients of the last step (1/s), row-major L_ab = ∂v_a/∂x_b.
+    pub velocity_gradient: Vec<Mat3>,
+    rec_gradient: Vec<Mat3>,
+    /// Gradient corrections C_i = V_i M_i⁻ᵀ (identity where uncorrected), S2.
+    correction: Vec<Mat3>,
+    accel: Vec<[f64; 3]>,
+    contact_force: Vec<[f64; 3]>,
+    boxes: Boxes,
+    nb: Neighbours,
+    geo: Geometry,
+    x_build: Vec<[f64; 3]>,
+    skin: f64,
+    /// Cached per-material constants (K, G, c_p, c_s, ρ0).
+    consts: Vec<MatConsts>,
+    /// Geometry/neighbour rebuild counters (for reports).
+    pub neighbour_builds: u64,
+    had_neighbours: Vec<bool>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct MatConsts {
+    bulk: f64,
+    shear: f64,
+    cp: f64,
+    cs: f64,
+    rho0: f64,
+}
+
+/// Deterministic sum: fixed chunks in parallel, combined in order.
+fn det_sum<F: Fn(usize) -> f64 + Sync>(n: usize, f: F) -> f64 {
+    const CHUNK: usize = 4096;
+    let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut s = 0.0;
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                s += f(i);
+            }
+            s
+        })
+        .collect();
+    parts.iter().sum()
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn mat_vec(m: &Mat3, b: [f64; 3]) -> [f64; 3] {
+    [dot(m[0], b), dot(m[1], b), dot(m[2], b)]
+}
+
+/// Inverse of a 3×3 matrix and a reciprocal condition estimate (Frobenius norms).
+fn invert3(m: &Mat3) -> Option<(Mat3, f64)> {
+    let c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
+    let c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];
+    let c02 = m[1][0] * m[2][1] - m[1][1] * m[2][0];
+    let det = m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02;
+    if !(det.is_finite() && det != 0.0) {
+        return None;
+    }
+    let id = 1.0 / det;
+    let inv = [
+        [
+            c00 * id,
+            (m[0][2] * m[2][1] - m[0][1] * m[2][2]) * id,
+            (m[0][1] * m[1][2] - m[0][2] * m[1][1]) * id,
+        ],
+        [
+            c01 * id,
+            (m[0][0] * m[2][2] - m[0][2] * m[2][0]) * id,
+            (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * id,
+        ],
+        [
+            c02 * id,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) * id,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * id,
+        ],
+    ];
+    let fro = |a: &Mat3| a.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+    Some((inv, 1.0 / (fro(m) * fro(&inv))))
+}
+
+/// Steps before the energy-balance check starts.
+const ENERGY_CHECK_AFTER: u64 = 50;
+
+fn flag(name: &str) -> bool {
+    std::env::var(name).map(|v| v == "1").unwrap_or(false)
+}
+static FLAGS: std::sync::OnceLock<(bool, bool, bool)> = std::sync::OnceLock::new();
+/// (SURFGG: Green–Gauss on exposed particles, RECEX: MUSCL with G M⁻¹ everywhere, NOLAM)
+fn flags() -> (bool, bool, bool) {
+    *FLAGS.get_or_init(|| (flag("SURFGG"), flag("RECEX"), flag("NOLAM")))
+}
+
+/// Below this reciprocal condition number of M_i the gradient falls back to G_i/V_i.
+const MIN_RCOND: f64 = 1e-3;
+
+impl Simulation {
+    /// Validate a setup, compute the initial geometry and masses (m_i = ρ0 V_i with the
+    /// exact partition volumes) and the first time step.
+    pub fn new(setup: Setup) -> Result<Self, SolverError> {
+        setup.options.validate()?;
+        let n = setup.x.len();
+        fvpm_core::cloud::validate(&setup.x, &setup.h)
+            .map_err(|e| SolverError::BadSetup(e.to_string()))?;
+        for (name, len) in [
+            ("v", setup.v.len()),
+            ("material", setup.material.len()),
+            ("kind", setup.kind.len()),
+        ] {
+            if len != n {
+                return Err(SolverError::BadSetup(format!(
+                    "{name} has {len} entries for {n} particles"
+                )));
+            }
+        }
+        if setup.materials.is_empty() && n > 0 {
+            return Err(SolverError::BadSetup("no material given".into()));
+        }
+        for (i, m) in setup.materials.iter().enumerate() {
+            m.validate()
+                .map_err(|source| SolverError::Material { index: i, source })?;
+        }
+        for (i, &m) in setup.material.iter().enumerate() {
+            if m as usize >= setup.materials.len() {
+                return Err(SolverError::BadSetup(format!(
+                    "particle {i} names material {m}, but only {} are defined",
+                    setup.materials.len()
+                )));
+            }
+        }
+        for (i, k) in setup.kind.iter().enumerate() {
+            if let Kind::Prescribed(g) = k {
+                if *g as usize >= setup.groups.len() {
+                    return Err(SolverError::BadSetup(format!(
+                        "particle {i} names velocity group {g}, but only {} are defined",
+                        setup.groups.len()
+                    )));
+                }
+            }
+        }
+        for (i, v) in setup.v.iter().enumerate() {
+            if v.iter().any(|c| !c.is_finite()) {
+                return Err(SolverError::BadSetup(format!(
+                    "particle {i}: initial velocity is not finite"
+                )));
+            }
+        }
+        let consts: Vec<MatConsts> = setup
+            .materials
+            .iter()
+            .map(|m| MatConsts {
+                bulk: m.elastic.bulk_modulus(),
+                shear: m.elastic.shear_modulus(),
+                cp: m.elastic.p_wave_speed(),
+                cs: m.elastic.shear_wave_speed(),
+                rho0: m.elastic.density,
+            })
+            .collect();
+        let rho: Vec<f64> = setup
+            .material
+            .iter()
+            .map(|&m| consts[m as usize].rho0)
+            .collect();
+        let mut v = setup.v.clone();
+        for (i, k) in setup.kind.iter().enumerate() {
+            match k {
+                Kind::Fixed => v[i] = [0.0; 3],
+                Kind::Prescribed(g) => setup.groups[*g as usize].apply(&mut v[i]),
+                Kind::Free => {}
+            }
+        }
+        let particles = Particles {
+            x: setup.x.clone(),
+            v,
+            h: setup.h.clone(),
+            mass: vec![0.0; n],
+            rho,
+            pressure: vec![0.0; n],
+            s: vec![[0.0; 6]; n],
+            eps_p: vec![0.0; n],
+            eps_dot_p: vec![0.0; n],
+            damage: vec![0.0; n],
+            material: setup.material.clone(),
+            kind: setup.kind.clone(),
+            active: vec![true; n],
+            id: (0..n as u64).collect(),
+        };
+        let hmin = setup.h.iter().cloned().fold(f64::INFINITY, f64::min);
+        let mut sim = Simulation {
+            particles,
+            materials: setup.materials,
+            groups: setup.groups,
+            tools: setup.tools,
+            options: setup.options,
+            time: 0.0,
+            step: 0,
+            dt: 0.0,
+            energies: Energies::default(),
+            removed: Removed::default(),
+            tool_forces: Vec::new(),
+            velocity_gradient: vec![[[0.0; 3]; 3]; n],
+            rec_gradient: vec![[[0.0; 3]; 3]; n],
+            correction: vec![[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]; n],
+            accel: vec![[0.0; 3]; n],
+            contact_force: vec![[0.0; 3]; n],
+            boxes: Boxes::default(),
+            nb: Neighbours::default(),
+            geo: Geometry::default(),
+            x_build: Vec::new(),
+            skin: if n > 0 {
+                setup.options.skin_fraction * hmin
+            } else {
+                0.0
+            },
+            consts,
+            neighbour_builds: 0,
+            had_neighbours: Vec::new(),
+        };
+        for t in &sim.tools {
+            t.validate().map_err(SolverError::BadSetup)?;
+        }
+        sim.tool_forces = vec![[0.0; 3]; sim.tools.len()];
+        sim.update_geometry(true);
+        for i in 0..n {
+            sim.particles.mass[i] = sim.particles.rho[i] * sim.geo.volume[i];
+        }
+        sim.had_neighbours = (0..n).map(|i| !sim.nb.row(i).is_empty()).collect();
+        sim.compute_velocity_gradient();
+        let f = sim.forces();
+        sim.set_accelerations(&f.0);
+        sim.energies.kinetic = sim.kinetic_energy();
+        sim.energies.elastic = sim.elastic_energy();
+        sim.energies.initial = sim.energies.kinetic + sim.energies.elastic;
+        sim.energies.update_scale();
+        sim.dt = sim.stable_dt(sim.options.cfl);
+        if let Some(dt) = sim.options.dt {
+            let limit = sim.stable_dt(1.0);
+            if dt > limit {
+                return Err(SolverError::TimeStepTooLarge { dt, limit });
+            }
+            sim.dt = dt;
+        }
+        Ok(sim)
+    }
+
+    /// The neighbour list of the current geometry.
+    pub fn neighbours(&self) -> &Neighbours {
+        &self.nb
+    }
+
+    /// The exact geometry (V, Γ, B) of the current configuration.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geo
+    }
+
+    /// Total momentum of the active particles (kg m/s).
+    pub fn momentum(&self) -> [f64; 3] {
+        let p = &self.particles;
+        let mut out = [0.0; 3];
+        for (a, o) in out.iter_mut().enumerate() {
+            *o = det_sum(p.len(), |i| {
+                if p.active[i] {
+                    p.mass[i] * p.v[i][a]
+                } else {
+                    0.0
+                }
+            });
+        }
+        out
+    }
+
+    /// Σ ½ m v² over the active particles (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        let p = &self.particles;
+        det_sum(p.len(), |i| {
+            if p.active[i] {
+                0.5 * p.mass[i] * dot(p.v[i], p.v[i])
+            } else {
+                0.0
+            }
+        })
+    }
+
+    fn particle_elastic_energy(&self, i: usize) -> f64 {
+        let p = &self.particles;
+        let c = &self.consts[p.material[i] as usize];
+        let vol = p.mass[i] / p.rho[i];
+        let s = &p.s[i];
+        let ss = material::double_contraction(s, s);
+        vol * (ss / (4.0 * c.shear) + p.pressure[i] * p.pressure[i] / (2.0 * c.bulk))
+    }
+
+    /// Stored elastic energy Σ V (s:s/(4G) + p²/(2K)) over the active particles (J).
+    pub fn elastic_energy(&self) -> f64 {
+        let p = &self.particles;
+        det_sum(p.len(), |i| {
+            if p.active[i] {
+                self.particle_elastic_energy(i)
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// Largest stable step at Courant number `cfl` for the current state.
+    pub fn stable_dt(&self, cfl: f64) -> f64 {
+        let p = &self.particles;
+        let n = p.len();
+        let per: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                if !p.active[i] {
+                    return f64::INFINITY;
+                }
+                let mut sb = 0.0;
+                for e in self.nb.row(i) {
+                    let b = self.geo.beta(&self.nb, e);
+                    sb += dot(b, b).sqrt();
+                }
+                sb += dot(self.geo.boundary[i], self.geo.boundary[i]).sqrt();
+                if sb <= 0.0 {
+                    return f64::INFINITY;
+                }
+                let ell = 2.0 * self.geo.volume[i] / sb;
+                let c = self.consts[p.material[i] as usize].cp;
+                // the corrected gradient stiffens particles with one-sided stencils
+                // (C_i = V_i M_i⁻ᵀ, dimensionless, has entries up to 2 at free surfaces):
+                // the signal speed there is scaled by λ_i = max(1, ‖C_i‖∞)
+                let lam = if flags().2 {
+                    1.0
+                } else {
+                    self.correction[i]
+                        .iter()
+                        .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+                        .fold(1.0, f64::max)
+                };
+                let _unused = self.correction[i]
+                    .iter()
+                    .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+                    .fold(1.0, f64::max);
+                ell / (lam * (c + dot(p.v[i], p.v[i]).sqrt()))
+            })
+            .collect();
+        let mut dt = per.iter().cloned().fold(f64::INFINITY, f64::min) * cfl;
+        // the penalty contact must not limit the step: its ω = √(k/m) is kept ≤ c_p/ℓ by
+        // the stiffness rule in `contact`, so the same bound covers it.
+        if !dt.is_finite() {
+            dt = 0.0;
+        }
+        dt
+    }
+
+    fn update_geometry(&mut self, force_rebuild: bool) {
+        let p = &self.particles;
+        self.boxes.update(&p.x, &p.h);
+        let rebuild = force_rebuild || self.x_build.len() != p.len() || {
+            let lim = 0.5 * self.skin;
+            p.x.par_iter()
+                .zip(&self.x_build)
+                .zip(&p.active)
+                .any(|((x, xb), &act)| act && (0..3).any(|a| (x[a] - xb[a]).abs() > lim))
+        };
+        if rebuild {
+            self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &p.active, self.skin);
+            self.x_build.clone_from(&p.x);
+            self.neighbour_builds += 1;
+        }
+        geometry::compute_into(&mut self.geo, &self.boxes, &p.x, &p.active, &self.nb);
+    }
+
+    /// L_i from the current velocities and geometry (S2).
+    fn compute_velocity_gradient(&mut self) {
+        let p = &self.particles;
+        let nb = &self.nb;
+        let geo = &self.geo;
+        let corrected = self.options.corrected_gradient;
+        let (surfgg, recex, _) = flags();
+        self.velocity_gradient
+            .par_iter_mut()
+            .zip(self.correction.par_iter_mut())
+            .zip(self.rec_gradient.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((l, corr), lr))| {
+                *l = [[0.0; 3]; 3];
+                *lr = [[0.0; 3]; 3];
+                *corr = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+                if !p.active[i] {
+                    return;
+                }
+                let mut g = [[0.0; 3]; 3];
+                let mut m = [[0.0; 3]; 3];
+                for e in nb.row(i) {
+                    let j = nb.index[e] as usize;
+                    if !p.active[j] {
+                        continue;
+                    }
+                    let b = geo.beta(nb, e);
+                    for a in 0..3 {
+                        let dv = 0.5 * (p.v[j][a] - p.v[i][a]);
+                        let dx = 0.5 * (p.x[j][a] - p.x[i][a]);
+                        for c in 0..3 {
+                            g[a][c] += dv * b[c];
+                            m[a][c] += dx * b[c];
+                        }
+                    }
+                }
+                let vol = geo.volume[i];
+                let full = invert3(&m)
+                    .filter(|(_, rc)| *rc > MIN_RCOND)
+                    .map(|(inv, _)| inv);
+                let inv = if corrected && !(surfgg && geo.exposed_area[i] > 0.0) {
+                    full
+                } else {
+                    None
+                };
+                if let (true, Some(mi)) = (recex, full) {
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            lr[a][c] = g[a][0] * mi[0][c] + g[a][1] * mi[1][c] + g[a][2] * mi[2][c];
+                        }
+                    }
+                }
+                match inv {
+                    // L = G M⁻¹, C = V M⁻ᵀ
+                    Some(mi) => {
+                        for a in 0..3 {
+                            for c in 0..3 {
+                                l[a][c] =
+                                    g[a][0] * mi[0][c] + g[a][1] * mi[1][c] + g[a][2] * mi[2][c];
+                                corr[a][c] = vol * mi[c][a];
+                            }
+                        }
+                    }
+                    // Green–Gauss L = G / V, C = I
+                    None => {
+                        if vol > 0.0 {
+                            for a in 0..3 {
+                                for c in 0..3 {
+                                    l[a][c] = g[a][c] / vol;
+                                }
+                            }
+                        }
+                    }
+                }
+                if !(recex && full.is_some()) {
+                    *lr = *l;
+                }
+            });
+    }
+
+    /// Internal + dissipative + contact forces (N) per particle, and the powers
+    /// (dissipated, external work rate of prescribed-velocity particles).
+    fn forces(&mut self) -> (Vec<[f64; 3]>, f64, f64) {
+        let p = &self.particles;
+        let nb = &self.nb;
+        let geo = &self.geo;
+        let l = &self.rec_gradient;
+        let opts = self.options;
+        let consts = &self.consts;
+        let corr = &self.correction;
+        let n = p.len();
+        // τ_i = σ_i C_i (S1)
+        let tau: Vec<Mat3> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let s = p.stress(i);
+                let sm = material::sym6_to_mat3(&s);
+                let c = &corr[i];
+                std::array::from_fn(|a| {
+                    std::array::from_fn(|b| {
+                        sm[a][0] * c[0][b] + sm[a][1] * c[1][b] + sm[a][2] * c[2][b]
+                    })
+                })
+            })
+            .collect();
+        let tau = &tau;
+        // per particle: (internal+diss force, dissipative force)
+        let mut fint: Vec<([f64; 3], [f64; 3])> = vec![([0.0; 3], [0.0; 3]); n];
+        fint.par_iter_mut().enumerate().for_each(|(i, out)| {
+            if !p.active[i] {
+                return;
+            }
+            let ti = &tau[i];
+            let ci = &consts[p.material[i] as usize];
+            let mut f = [0.0; 3];
+            let mut fd = [0.0; 3];
+            for e in nb.row(i) {
+                let j = nb.index[e] as usize;
+                if !p.active[j] {
+                    continue;
+                }
+                let b = geo.beta(nb, e);
+                let bn = dot(b, b).sqrt();
+                if bn == 0.0 {
+                    continue;
+                }
+                let tj = &tau[j];
+                let tbar: Mat3 =
+                    std::array::from_fn(|a| std::array::from_fn(|c| 0.5 * (ti[a][c] + tj[a][c])));
+                let t = mat_vec(&tbar, b);
+                // velocity jump at the interface (S5)
+                let mut dv = [
+                    p.v[j][0] - p.v[i][0],
+                    p.v[j][1] - p.v[i][1],
+                    p.v[j][2] - p.v[i][2],
+                ];
+                if opts.muscl {
+                    let dx = [
+                        p.x[j][0] - p.x[i][0],
+                        p.x[j][1] - p.x[i][1],
+                        p.x[j][2] - p.x[i][2],
+                    ];
+                    let ri = mat_vec(&l[i], dx);
+                    let rj = mat_vec(&l[j], dx);
+                    let rec = [
+                        dv[0] - 0.5 * (ri[0] + rj[0]),
+                        dv[1] - 0.5 * (ri[1] + rj[1]),
+                        dv[2] - 0.5 * (ri[2] + rj[2]),
+                    ];
+                    // limiter: the reconstructed jump keeps the sense of the raw jump and
+                    // is no larger, so the dissipation never adds energy
+                    let d2 = dot(dv, dv);
+                    let rd = dot(rec, dv);
+                    let phi = if d2 > 0.0 && rd > 0.0 {
+                        (rd / d2).min(1.0)
+                    } else {
+                        0.0
+                    };
+                    dv = [phi * dv[0], phi * dv[1], phi * dv[2]];
+                }
+                let cj = &consts[p.material[j] as usize];
+                let rbar = 0.5 * (p.rho[i] + p.rho[j]);
+                let zp = opts.alpha_p * rbar * 0.5 * (ci.cp + cj.cp);
+                let zs = opts.alpha_s * rbar * 0.5 * (ci.cs + cj.cs);
+                let nh = [b[0] / bn, b[1] / bn, b[2] / bn];
+                let dvn = dot(dv, nh);
+                for a in 0..3 {
+                    let d = 0.5 * bn * (zp * dvn * nh[a] + zs * (dv[a] - dvn * nh[a]));
+                    f[a] += t[a] + d;
+                    fd[a] += d;
+                }
+            }
+            *out = (f, fd);
+        });
+        // contact with the rigid tools
+        let tool_forces = contact::tool_forces(
+            &self.tools,
+            &p.x,
+            &p.v,
+            &p.h,
+            &p.mass,
+            &p.active,
+            &geo.exposed_area,
+            &consts
+                .iter()
+                .map(|c| c.rho0 * c.cp * c.cp)
+                .collect::<Vec<_>>(),
+            &consts.iter().map(|c| c.rho0).collect::<Vec<_>>(),
+            &p.material,
+            &mut self.contact_force,
+        );
+        self.tool_forces = tool_forces;
+        let cf = &self.contact_force;
+        let diss = det_sum(n, |i| dot(fint[i].1, p.v[i]));
+        let groups = &self.groups;
+        let presc = det_sum(n, |i| {
+            if let (true, Kind::Prescribed(k)) = (p.active[i], p.kind[i]) {
+                // the agent holding the masked components supplies −(internal + contact)
+                // force along them
+                let bc = &groups[k as usize];
+                (0..3)
+                    .filter(|&c| bc.mask[c])
+                    .map(|c| -(fint[i].0[c] + cf[i][c]) * p.v[i][c])
+                    .sum()
+            } else {
+                0.0
+            }
+        });
+        let total: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                [
+                    fint[i].0[0] + cf[i][0],
+                    fint[i].0[1] + cf[i][1],
+                    fint[i].0[2] + cf[i][2],
+                ]
+            })
+            .collect();
+        (total, diss, presc)
+    }
+
+    fn set_accelerations(&mut self, f: &[[f64; 3]]) {
+        let p = &self.particles;
+        let g = self.options.gravity;
+        let groups = &self.groups;
+        self.accel.par_iter_mut().enumerate().for_each(|(i, a)| {
+            *a = if p.active[i] && p.kind[i] != Kind::Fixed && p.mass[i] > 0.0 {
+                let mut acc = [
+                    f[i][0] / p.mass[i] + g[0],
+                    f[i][1] / p.mass[i] + g[1],
+                    f[i][2] / p.mass[i] + g[2],
+                ];
+                if let Kind::Prescribed(k) = p.kind[i] {
+                    let bc = &groups[k as usize];
+                    for c in 0..3 {
+                        if bc.mask[c] {
+                            acc[c] = 0.0;
+                        }
+                    }
+                }
+                acc
+            } else {
+                [0.0; 3]
+            };
+        });
+    }
+
+    fn impose_kinematics(&mut self) {
+        let groups = &self.groups;
+        let p = &mut self.particles;
+        p.v.par_iter_mut().zip(&p.kind).for_each(|(v, k)| match k {
+            Kind::Fixed => *v = [0.0; 3],
+            Kind::Prescribed(g) => groups[*g as usize].apply(v),
+            Kind::Free => {}
+        });
+    }
+
+    fn half_kick(&mut self, dt: f64) {
+        let acc = &self.accel;
+        let p = &mut self.particles;
+        p.v.par_iter_mut()
+            .zip(&p.active)
+            .zip(acc)
+            .for_each(|((v, &act), a)| {
+                if act {
+                    for k in 0..3 {
+                        v[k] += 0.5 * dt * a[k];
+                    }
+                }
+            });
+        self.impose_kinematics();
+    }
+
+    /// S3–S4 and damage: density, pressure, deviator, radial return. Returns the plastic
+    /// work of the step (J) and the particles that fail.
+    fn update_stress(&mut self, dt: f64) -> (f64, Vec<usize>) {
+        let materials = &self.materials;
+        let consts = &self.consts;
+        let l = &self.velocity_gradient;
+        let deletion = self.options.damage_deletion;
+        let p = &mut self.particles;
+        let n = p.len();
+        let mut plastic = vec![0.0; n];
+        let mut fails = vec![false; n];
+        let mat = &p.material;
+        let act = &p.active;
+        let mass = &p.mass;
+        p.rho
+            .par_iter_mut()
+            .zip(p.pressure.par_iter_mut())
+            .zip(p.s.par_iter_mut())
+            .zip(p.eps_p.par_iter_mut())
+            .zip(p.eps_dot_p.par_iter_mut())
+            .zip(p.damage.par_iter_mut())
+            .zip(plastic.par_iter_mut().zip(fails.par_iter_mut()))
+            .enumerate()
+            .for_each(|(i, ((((((rho, pr), s), ep), edp), dmg), (wp, fail)))| {
+                if !act[i] {
+                    return;
+                }
+                let m = &materials[mat[i] as usize];
+                let c = &consts[mat[i] as usize];
+                let (d, _w) = strain_rate_and_spin(&l[i]);
+                let trd = d[0] + d[1] + d[2];
+                // S3: continuity and EOS
+                *rho *= (-dt * trd).exp();
+                *pr = c.bulk * (*rho / c.rho0 - 1.0);
+                // S4: objective elastic trial, then the return to the JC surface
+                let trial = hughes_winget_update(s, &l[i], dt, c.shear);
+                let r = m.radial_return(&trial, *ep, dt, 0.0);
+                *s = r.deviator;
+                *ep += r.delta_eps_p;
+                *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
+                if r.delta_eps_p > 0.0 {
+                    *wp = mass[i] / *rho * r.yield_stress * r.delta_eps_p;
+                    if let Some(ef) =
+                        m.failure_strain(material::triaxiality(*pr, von_mises(s)), *edp, 0.0)
+                    {
+                        *dmg += material::damage_increment(r.delta_eps_p, ef);
+                    }
+                }
+                *fail = deletion && *dmg >= 1.0;
+            });
+        let work = plastic.iter().sum();
+        let failed = (0..n).filter(|&i| fails[i]).collect();
+        (work, failed)
+    }
+
+    fn delete(&mut self, failed: &[usize]) {
+        for &i in failed {
+            let e_kin =
+                0.5 * self.particles.mass[i] * dot(self.particles.v[i], self.particles.v[i]);
+            let e_el = self.particle_elastic_energy(i);
+            let p = &mut self.particles;
+            p.active[i] = false;
+            self.removed.count += 1;
+            self.removed.mass += p.mass[i];
+            for a in 0..3 {
+                self.removed.momentum[a] += p.mass[i] * p.v[i][a];
+            }
+            self.removed.energy += e_kin + e_el;
+            self.energies.removed += e_kin + e_el;
+        }
+    }
+
+    /// Advance one time step. On an instability the state is restored to the start of
+    /// the step and the error names the step, the particle and the quantity.
+    pub fn step(&mut self) -> Result<(), SolverError> {
+        let backup = (
+            self.particles.clone(),
+            self.accel.clone(),
+            self.energies,
+            self.removed,
+            self.time,
+            self.dt,
+            self.tools.clone(),
+        );
+        match self.try_step() {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                (
+                    self.particles,
+                    self.accel,
+                    self.energies,
+                    self.removed,
+                    self.time,
+                    self.dt,
+                    self.tools,
+                ) = backup;
+                self.update_geometry(true);
+                Err(e)
+            }
+        }
+    }
+
+    fn try_step(&mut self) -> Result<(), SolverError> {
+        let dt = self.dt;
+        let step = self.step + 1;
+        // kick, drift
+        self.half_kick(dt);
+        {
+            let p = &mut self.particles;
+            p.x.par_iter_mut()
+                .zip(&p.v)
+                .zip(&p.active)
+                .for_each(|((x, v), &act)| {
+                    if act {
+                        for a in 0..3 {
+                            x[a] += dt * v[a];
+                        }
+                    }
+                });
+        }
+        for t in self.tools.iter_mut() {
+            t.advance(self.time, dt);
+        }
+        self.update_geometry(false);
+        // strain rates at v^{n+1/2}, stress update
+        self.compute_velocity_gradient();
+        let (wp, failed) = self.update_stress(dt);
+        if !failed.is_empty() {
+            self.delete(&failed);
+            self.update_geometry(true);
+        }
+        // forces at x^{n+1}, kick
+        let (f, diss_power, presc_power) = self.forces();
+        let contact_power = det_sum(self.particles.len(), |i| {
+            if self.particles.active[i] {
+                dot(self.contact_force[i], self.particles.v[i])
+            } else {
+                0.0
+            }
+        });
+        let g = self.options.gravity;
+        let gravity_power = det_sum(self.particles.len(), |i| {
+            let p = &self.particles;
+            if p.active[i] && p.kind[i] != Kind::Fixed {
+                p.mass[i] * dot(g, p.v[i])
+            } else {
+                0.0
+            }
+        });
+        self.set_accelerations(&f);
+        self.half_kick(dt);
+        self.time += dt;
+        self.step = step;
+        // books (powers at the half step, work over dt)
+        self.energies.plastic_work += wp;
+        self.energies.dissipated -= diss_power * dt;
+        self.energies.external_work += (contact_power + presc_power + gravity_power) * dt;
+        self.energies.kinetic = self.kinetic_energy();
+        self.energies.elastic = self.elastic_energy();
+        self.energies.update_scale();
+        self.check(step)?;
+        self.dt = match self.options.dt {
+            Some(d) => d,
+            None => self.stable_dt(self.options.cfl),
+        };
+        Ok(())
+    }
+
+    fn check(&self, step: u64) -> Result<(), SolverError> {
+        let p = &self.particles;
+        let factor = self.options.max_speed_factor;
+        let bad = (0..p.len()).into_par_iter().find_first(|&i| {
+            p.active[i]
+                && (p.x[i].iter().chain(&p.v[i]).any(|c| !c.is_finite())
+                    || p.s[i].iter().any(|c| !c.is_finite())
+                    || !p.pressure[i].is_finite()
+                    || !p.rho[i].is_finite()
+                    || !p.eps_p[i].is_finite())
+        });
+        if let Some(i) = bad {
+            let quantity = if p.x[i].iter().any(|c| !c.is_finite()) {
+                "position"
+            } else if p.v[i].iter().any(|c| !c.is_finite()) {
+                "velocity"
+            } else if p.s[i].iter().any(|c| !c.is_finite()) {
+                "deviatoric stress"
+            } else if !p.pressure[i].is_finite() {
+                "pressure"
+            } else if !p.rho[i].is_finite() {
+                "density"
+            } else {
+                "plastic strain"
+            };
+            return Err(SolverError::NonFinite {
+                step,
+                particle: i,
+                id: p.id[i],
+                quantity,
+            });
+        }
+        let fast = (0..p.len()).into_par_iter().find_first(|&i| {
+            p.active[i] && {
+                let c = self.consts[p.material[i] as usize].cp;
+                dot(p.v[i], p.v[i]).sqrt() > factor * c
+            }
+        });
+        if let Some(i) = fast {
+            let c = self.consts[p.material[i] as usize].cp;
+            return Err(SolverError::TooFast {
+                step,
+                particle: i,
+                id: p.id[i],
+                speed: dot(p.v[i], p.v[i]).sqrt(),
+                limit: factor * c,
+                factor,
+            });
+        }
+        let isolated = (0..p.len()).into_par_iter().find_first(|&i| {
+            p.active[i]
+                && self.had_neighbours[i]
+                && !self
+                    .nb
+                    .row(i)
+                    .any(|e| self.geo.beta(&self.nb, e).iter().any(|&b| b != 0.0))
+        });
+        if let Some(i) = isolated {
+            return Err(SolverError::Isolated {
+                step,
+                particle: i,
+                id: p.id[i],
+            });
+        }
+        let lim = self.options.energy_error_limit;
+        // the books need a few steps to mean anything when everything starts at rest
+        if lim > 0.0 && step > ENERGY_CHECK_AFTER {
+            let err = self.energies.relative_error();
+            if err > lim {
+                return Err(SolverError::EnergyDrift {
+                    step,
+                    error: err,
+                    limit: lim,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Run until `time` is reached (the last step is shortened to land on it).
+    pub fn run_until(&mut self, time: f64) -> Result<(), SolverError> {
+        while self.time < time * (1.0 - 1e-12) {
+            let remaining = time - self.time;
+            if self.dt > remaining {
+                self.dt = remaining;
+            }
+            self.step()?;
+        }
+        Ok(())
+    }
+}

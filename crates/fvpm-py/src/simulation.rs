@@ -1,0 +1,787 @@
+//! `fvpm.Simulation`: a scratch run of `fvpm-core` (`scratch::ScratchRun`) driven from Python.
+//!
+//! The binding mirrors what the CLI (`fvpm-cli`) does with the same core calls and adds no
+//! physics: `case::load`/`case::parse` read the case, `ScratchRun::new` builds the scene,
+//! `ScratchRun::step` advances it, and `io::*` write the results exactly as the CLI's
+//! `write_results` does.
+//!
+//! Threads: the object is `Send + Sync` plain data (no `unsendable`). `step` and `run` hold
+//! the object's mutable borrow while they release the GIL, in chunks of at most
+//! [`CHUNK_STEPS`] steps or [`CHUNK_SECONDS`] of wall time, and call `check_signals`
+//! between chunks so that Ctrl-C raises `KeyboardInterrupt` (the state is then that of the
+//! last completed step). Another Python thread that touches the object meanwhile gets
+//! pyo3's `RuntimeError` ("already mutably borrowed") instead of a data race.
+//!
+//! Arrays: every array property returns a fresh read-only numpy copy of the current state
+//! (one copy per access, O(N); a step costs far more). Zero-copy views were rejected:
+//! `Simulation::step` restores a cloned backup of the particles after an instability, which
+//! frees the buffers a view would point into, and a view would change under the caller
+//! at the next step.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use fvpm_core::case::{self, Case};
+use fvpm_core::contact::{Motion, Sphere, Tool};
+use fvpm_core::io;
+use fvpm_core::scratch::{ScratchRun, Topography};
+use fvpm_core::solver::SolverError;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+use crate::{as_f64_array, panic_message, rows_to_array, shape_text, BindingError};
+
+/// Largest number of steps run without the GIL before signals are checked.
+const CHUNK_STEPS: u64 = 50;
+/// Wall time (s) after which a chunk ends early (large cases: a step can take long).
+const CHUNK_SECONDS: f64 = 0.1;
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySimulation>()?;
+    m.add_class::<PyIndenter>()?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Python values -> TOML
+// ---------------------------------------------------------------------------------------
+
+/// A Python value as a TOML value: bool, int (i64), float, str, list/tuple, dict with str
+/// keys; numpy scalars through `__index__`/`__float__`. `what` names it in messages.
+fn to_toml(obj: &Bound<'_, PyAny>, what: &str) -> Result<toml::Value, BindingError> {
+    let unrepresentable = |why: &str| {
+        BindingError::Value(format!(
+            "{what}: cannot express {} as a TOML value{why}",
+            obj.get_type()
+                .name()
+                .map(|n| format!("a {n}"))
+                .unwrap_or_else(|_| "this object".into())
+        ))
+    };
+    if obj.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(obj.extract::<bool>()?));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return obj
+            .extract::<i64>()
+            .map(toml::Value::Integer)
+            .map_err(|_| unrepresentable(" (integers must fit in 64 bits)"));
+    }
+    if obj.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(obj.extract::<f64>()?));
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_owned()));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let mut items = Vec::new();
+        for (k, item) in obj.try_iter()?.enumerate() {
+            items.push(to_toml(&item?, &format!("{what}[{k}]"))?);
+        }
+        return Ok(toml::Value::Array(items));
+    }
+    if obj.hasattr("keys")? && obj.hasattr("items")? {
+        return Ok(toml::Value::Table(to_table(obj, what)?));
+    }
+    if obj.is_none() {
+        return Err(unrepresentable(" (TOML has no null: leave the key out)"));
+    }
+    // numpy scalars and other numbers
+    if obj.hasattr("__index__")? {
+        if let Ok(i) = obj.extract::<i64>() {
+            return Ok(toml::Value::Integer(i));
+        }
+    }
+    if obj.hasattr("__float__")? {
+        if let Ok(f) = obj.extract::<f64>() {
+            return Ok(toml::Value::Float(f));
+        }
+    }
+    Err(unrepresentable(""))
+}
+
+/// A mapping with str keys as a TOML table.
+fn to_table(obj: &Bound<'_, PyAny>, what: &str) -> Result<toml::Table, BindingError> {
+    let mut table = toml::Table::new();
+    for item in obj.call_method0("items")?.try_iter()? {
+        let (key, value): (Bound<'_, PyAny>, Bound<'_, PyAny>) = item?.extract()?;
+        let key = match key.cast::<PyString>() {
+            Ok(k) => k.to_str()?.to_owned(),
+            Err(_) => {
+                return Err(BindingError::Value(format!(
+                    "{what}: keys must be str, got {}",
+                    key.repr()?
+                )))
+            }
+        };
+        let value = to_toml(&value, &format!("{what}[{key:?}]"))?;
+        table.insert(key, value);
+    }
+    Ok(table)
+}
+
+/// `{"key.path": value}` as the core's `key.path=value` items (value in TOML syntax:
+/// true/false, `repr` of numbers, quoted strings, inline arrays and tables).
+fn override_items(overrides: Option<&Bound<'_, PyAny>>) -> Result<Vec<String>, BindingError> {
+    let Some(obj) = overrides else {
+        return Ok(Vec::new());
+    };
+    if obj.is_none() {
+        return Ok(Vec::new());
+    }
+    if !(obj.hasattr("keys")? && obj.hasattr("items")?) {
+        return Err(BindingError::Value(format!(
+            "overrides must be a dict of {{\"key.path\": value}}, got {}",
+            obj.get_type().name()?
+        )));
+    }
+    let mut items = Vec::new();
+    for (key, value) in to_table(obj, "overrides")? {
+        let text = match &value {
+            // Python's repr: the shortest text that reads back to the same float
+            toml::Value::Float(f) => PyFloat::new(obj.py(), *f).repr()?.to_str()?.to_owned(),
+            other => other.to_string(),
+        };
+        items.push(format!("{key}={text}"));
+    }
+    Ok(items)
+}
+
+// ---------------------------------------------------------------------------------------
+// the simulation
+// ---------------------------------------------------------------------------------------
+
+/// How far `advance` goes.
+#[derive(Clone, Copy)]
+enum Goal {
+    /// This many more steps.
+    Steps(u64),
+    /// Up to this time (s), the last step shortened to land on it.
+    Until(f64),
+}
+
+fn reached(time: f64, until: f64) -> bool {
+    time >= until - 1e-12 * until.abs()
+}
+
+/// Runs one chunk without the GIL: returns the steps taken and whether the goal is reached.
+fn chunk(run: &mut ScratchRun, goal: Goal, taken: u64) -> (u64, Result<bool, SolverError>) {
+    let t0 = Instant::now();
+    let mut k = 0;
+    loop {
+        let done = match goal {
+            Goal::Steps(n) => taken + k >= n,
+            Goal::Until(t) => reached(run.sim.time, t),
+        };
+        if done {
+            return (k, Ok(true));
+        }
+        if k >= CHUNK_STEPS || (k > 0 && t0.elapsed().as_secs_f64() >= CHUNK_SECONDS) {
+            return (k, Ok(false));
+        }
+        if let Goal::Until(t) = goal {
+            let remaining = t - run.sim.time;
+            if run.sim.dt > remaining {
+                run.sim.dt = remaining;
+            }
+        }
+        let (step_before, forces_before) = (run.sim.step, run.sim.tool_forces.clone());
+        if let Err(e) = run.step() {
+            // `Simulation::step` restores the particles, time, dt and tools of the last good
+            // step but (as of this writing) not its step counter nor the tool forces: put
+            // those back too so that the state is that of the last good step. No-ops once
+            // the core restores them itself.
+            run.sim.step = step_before;
+            run.sim.tool_forces = forces_before;
+            return (k, Err(e));
+        }
+        k += 1;
+    }
+}
+
+fn sphere_mut(run: &mut ScratchRun) -> Result<&mut Sphere, BindingError> {
+    match run.sim.tools.first_mut() {
+        Some(Tool::Sphere(s)) => Ok(s),
+        _ => Err(BindingError::Internal(
+            "internal error: the scratch run has no spherical indenter".into(),
+        )),
+    }
+}
+
+fn motion_name(m: &Motion) -> &'static str {
+    match m {
+        Motion::Fixed => "fixed",
+        Motion::Constant(_) => "constant",
+        Motion::Path(_) => "path",
+        Motion::Manual => "manual",
+    }
+}
+
+/// A 3-vector from an array-like of 3 finite numbers.
+fn read_vec3(obj: &Bound<'_, PyAny>, argument: &'static str) -> Result<[f64; 3], BindingError> {
+    let arr = as_f64_array(obj, argument)?;
+    if arr.shape() != [3] {
+        return Err(BindingError::Shape(format!(
+            "{argument} must have shape (3,); got shape {}",
+            shape_text(arr.shape())
+        )));
+    }
+    let ro = arr.readonly();
+    let v = ro.as_array();
+    let out = [v[0], v[1], v[2]];
+    if let Some(a) = out.iter().position(|c| !c.is_finite()) {
+        return Err(BindingError::Value(format!(
+            "{argument}: component {a} is {} (must be finite)",
+            out[a]
+        )));
+    }
+    Ok(out)
+}
+
+/// Marks a fresh array read-only (`arr.flags.writeable = False`).
+fn read_only<'py, T>(arr: Bound<'py, T>) -> Result<Bound<'py, T>, BindingError> {
+    arr.as_any().getattr("flags")?.setattr("writeable", false)?;
+    Ok(arr)
+}
+
+/// A scratch simulation (rigid sphere in an elasto-plastic specimen) of fvpm-core.
+///
+/// Build it with `Simulation.from_toml(path, overrides)` or `Simulation(case_dict)`, advance
+/// it with `step(n)` or `run(until)`, read the state through properties (read-only numpy
+/// copies), steer the indenter with `set_indenter`, and write the CLI's outputs with
+/// `save(dir)`.
+#[pyclass(module = "fvpm", name = "Simulation")]
+pub(crate) struct PySimulation {
+    run: ScratchRun,
+    /// Where the case came from (file path or "<dict>"), for messages.
+    source: String,
+    /// The effective case text (after overrides).
+    text: String,
+    /// Wall time spent building and stepping (s).
+    wall: f64,
+    /// The message of the instability that stopped the last `step`/`run`, if any.
+    error: Option<String>,
+    /// Set after a panic of the core: the state may be inconsistent.
+    broken: Option<String>,
+}
+
+impl PySimulation {
+    fn build(
+        py: Python<'_>,
+        case: Case,
+        source: String,
+        text: String,
+    ) -> Result<Self, BindingError> {
+        let t0 = Instant::now();
+        let run = py
+            .detach(|| catch_unwind(AssertUnwindSafe(|| ScratchRun::new(&case))))
+            .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
+            .map_err(|e| BindingError::Setup {
+                file: source.clone(),
+                message: e.to_string(),
+            })?;
+        Ok(PySimulation {
+            run,
+            source,
+            text,
+            wall: t0.elapsed().as_secs_f64(),
+            error: None,
+            broken: None,
+        })
+    }
+
+    fn usable(&self) -> Result<(), BindingError> {
+        match &self.broken {
+            Some(msg) => Err(BindingError::Internal(format!(
+                "this simulation is unusable after an internal error: {msg}"
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// Advances towards `goal` in GIL-free chunks; returns the number of steps taken.
+    fn advance(&mut self, py: Python<'_>, goal: Goal) -> Result<u64, BindingError> {
+        self.usable()?;
+        let mut taken = 0;
+        loop {
+            let t0 = Instant::now();
+            let run = &mut self.run;
+            let outcome = py.detach(|| catch_unwind(AssertUnwindSafe(|| chunk(run, goal, taken))));
+            self.wall += t0.elapsed().as_secs_f64();
+            let (k, result) = match outcome {
+                Ok(r) => r,
+                Err(payload) => {
+                    let msg = panic_message(payload.as_ref());
+                    self.broken = Some(msg.clone());
+                    return Err(BindingError::Internal(msg));
+                }
+            };
+            taken += k;
+            match result {
+                Ok(done) => {
+                    if k > 0 {
+                        self.error = None;
+                    }
+                    if done {
+                        return Ok(taken);
+                    }
+                }
+                Err(source) => {
+                    self.error = Some(source.to_string());
+                    let context = format!(
+                        " (the simulation stays at step {}, t = {:.6e} s)",
+                        self.run.sim.step, self.run.sim.time
+                    );
+                    return Err(BindingError::Solver { source, context });
+                }
+            }
+            py.check_signals()?;
+        }
+    }
+
+    fn sphere(&self) -> &Sphere {
+        self.run.sphere()
+    }
+}
+
+#[pymethods]
+impl PySimulation {
+    /// Build a simulation from a case given as a dict (the TOML structure of a case file:
+    /// e.g. {"specimen": {"finest_spacing": 80e-6}, "indenter": {"depth": 30e-6}}; missing
+    /// keys take their defaults), with optional {"key.path": value} overrides.
+    ///
+    /// Raises:
+    ///     FvpmInputError (a ValueError): a value TOML cannot express (None), an unknown
+    ///         key, a wrong type, a physically impossible value (the message names the key),
+    ///         or a scene that cannot be built.
+    #[new]
+    #[pyo3(signature = (case, overrides=None))]
+    fn new(
+        py: Python<'_>,
+        case: &Bound<'_, PyAny>,
+        overrides: Option<&Bound<'_, PyAny>>,
+    ) -> Result<Self, BindingError> {
+        if !(case.hasattr("keys")? && case.hasattr("items")?) {
+            return Err(BindingError::Value(format!(
+                "case must be a dict (the TOML tables of a case file), got {}",
+                case.get_type().name()?
+            )));
+        }
+        let table = to_table(case, "case")?;
+        let text = toml::to_string(&table)
+            .map_err(|e| BindingError::Value(format!("case: cannot write as TOML: {e}")))?;
+        let items = override_items(overrides)?;
+        let source = "<dict>".to_string();
+        let (case, text) = case::parse(&text, &source, &items).map_err(BindingError::Case)?;
+        Self::build(py, case, source, text)
+    }
+
+    /// Build a simulation from a case file, e.g. cases/scratch.toml.
+    ///
+    /// Args:
+    ///     path: the case file (str or os.PathLike).
+    ///     overrides: {"key.path": value} applied before parsing, like the CLI's
+    ///         `--set key.path=value` (bool -> true/false, numbers by repr, str quoted).
+    ///
+    /// Raises:
+    ///     FvpmInputError (a ValueError): the core's message (file, line/column, key, reason).
+    ///     OSError: the file cannot be read (FileNotFoundError, PermissionError, ...).
+    #[staticmethod]
+    #[pyo3(signature = (path, overrides=None))]
+    fn from_toml(
+        py: Python<'_>,
+        path: PathBuf,
+        overrides: Option<&Bound<'_, PyAny>>,
+    ) -> Result<Self, BindingError> {
+        let items = override_items(overrides)?;
+        let loaded = case::load(&path, &items).map_err(BindingError::Case)?;
+        Self::build(
+            py,
+            loaded.case,
+            loaded.file.display().to_string(),
+            loaded.text,
+        )
+    }
+
+    /// Advance by exactly `n` steps (also past `end_time`; a step that would cross
+    /// `end_time` is shortened to land on it). Releases the GIL; Ctrl-C raises
+    /// KeyboardInterrupt between chunks of steps, leaving the last completed step.
+    ///
+    /// Raises:
+    ///     FvpmInstabilityError (an FvpmError): the core's message naming the step and the
+    ///         particle; the state stays at the last good step.
+    #[pyo3(signature = (n=1))]
+    fn step(&mut self, py: Python<'_>, n: i64) -> Result<(), BindingError> {
+        if n < 0 {
+            return Err(BindingError::Value(format!("n = {n}: must be >= 0")));
+        }
+        self.advance(py, Goal::Steps(n as u64)).map(|_| ())
+    }
+
+    /// Advance until the time `until` (s), default `end_time`; the last step is shortened
+    /// to land on it. Returns the number of steps taken (0 if already there). Releases the
+    /// GIL; Ctrl-C raises KeyboardInterrupt between chunks of steps.
+    ///
+    /// Raises:
+    ///     FvpmInputError (a ValueError): `until` is not finite.
+    ///     FvpmInstabilityError (an FvpmError): as for `step`.
+    #[pyo3(signature = (until=None))]
+    fn run(&mut self, py: Python<'_>, until: Option<f64>) -> Result<u64, BindingError> {
+        let until = until.unwrap_or_else(|| self.run.end_time());
+        if !until.is_finite() {
+            return Err(BindingError::Value(format!(
+                "until = {until}: must be finite"
+            )));
+        }
+        self.advance(py, Goal::Until(until))
+    }
+
+    /// Simulated time (s).
+    #[getter]
+    fn time(&self) -> f64 {
+        self.run.sim.time
+    }
+
+    /// The next time step (s).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.run.sim.dt
+    }
+
+    /// Completed steps.
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.run.sim.step
+    }
+
+    /// True once the slide is complete (time >= end_time).
+    #[getter]
+    fn finished(&self) -> bool {
+        self.run.finished()
+    }
+
+    /// Simulated end time of the case (s): descent, dwell and slide.
+    #[getter]
+    fn end_time(&self) -> f64 {
+        self.run.end_time()
+    }
+
+    /// Number of particle slots N (deleted particles keep theirs with active = False).
+    #[getter]
+    fn particle_count(&self) -> usize {
+        self.run.sim.particles.len()
+    }
+
+    /// Wall time (s) spent building the scene and stepping.
+    #[getter]
+    fn wall_seconds(&self) -> f64 {
+        self.wall
+    }
+
+    /// The effective case text (TOML, after overrides), as the CLI stores it in case.toml.
+    #[getter]
+    fn case_text(&self) -> &str {
+        &self.text
+    }
+
+    /// Positions x_i (m), shape (N, 3), float64; a read-only copy.
+    #[getter]
+    fn positions<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
+        read_only(rows_to_array(py, &self.run.sim.particles.x, |v| v)?)
+    }
+
+    /// Velocities v_i (m/s), shape (N, 3), float64; a read-only copy.
+    #[getter]
+    fn velocities<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
+        read_only(rows_to_array(py, &self.run.sim.particles.v, |v| v)?)
+    }
+
+    /// Cauchy stresses σ_i = s_i − p_i I (Pa), shape (N, 6), float64, components
+    /// xx, yy, zz, xy, yz, zx; a read-only copy.
+    #[getter]
+    fn stress<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
+        let p = &self.run.sim.particles;
+        let rows: Vec<[f64; 6]> = (0..p.len()).map(|i| p.stress(i)).collect();
+        read_only(rows_to_array(py, &rows, |v| v)?)
+    }
+
+    /// Equivalent plastic strains, shape (N,), float64; a read-only copy.
+    #[getter]
+    fn plastic_strain<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
+        read_only(PyArray1::from_slice(py, &self.run.sim.particles.eps_p))
+    }
+
+    /// Johnson–Cook damage D (failure at 1), shape (N,), float64; a read-only copy.
+    #[getter]
+    fn damage<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
+        read_only(PyArray1::from_slice(py, &self.run.sim.particles.damage))
+    }
+
+    /// Particle volumes m_i/ρ_i (m³), shape (N,), float64; a read-only copy.
+    #[getter]
+    fn volumes<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
+        let p = &self.run.sim.particles;
+        let v: Vec<f64> = p.mass.iter().zip(&p.rho).map(|(m, r)| m / r).collect();
+        read_only(v.into_pyarray(py))
+    }
+
+    /// False for deleted particles, shape (N,), bool; a read-only copy.
+    #[getter]
+    fn active<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<bool>>, BindingError> {
+        read_only(PyArray1::from_slice(py, &self.run.sim.particles.active))
+    }
+
+    /// Stable particle identifiers, shape (N,), uint64; a read-only copy.
+    #[getter]
+    fn ids<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<u64>>, BindingError> {
+        read_only(PyArray1::from_slice(py, &self.run.sim.particles.id))
+    }
+
+    /// The indenter now: a snapshot (an `Indenter`) of its centre, velocity, the force of
+    /// the specimen on it at the last step and the loads (L, F, lateral).
+    #[getter]
+    fn indenter(&self) -> PyIndenter {
+        let s = self.sphere();
+        let (l, f, lat) = self.run.loads();
+        PyIndenter {
+            position: s.centre,
+            velocity: s.velocity,
+            force: self
+                .run
+                .sim
+                .tool_forces
+                .first()
+                .copied()
+                .unwrap_or([0.0; 3]),
+            load: (l, f, lat),
+            radius: s.radius,
+            motion: motion_name(&s.motion),
+        }
+    }
+
+    /// Script the indenter: switch it to manual motion and set its centre (m) and/or
+    /// velocity (m/s), each an array-like of 3 finite numbers.
+    ///
+    /// From then on the case's descent/slide path is no longer followed: at every step the
+    /// centre moves by velocity · dt. A velocity that is not given keeps its current value
+    /// (the path's velocity over the last step when switching), so give velocity=(0, 0, 0)
+    /// to hold the indenter still. A new position takes effect at once (the contact
+    /// force is recomputed at the next step). The case's end_time is unchanged.
+    #[pyo3(signature = (*, position=None, velocity=None))]
+    fn set_indenter(
+        &mut self,
+        position: Option<&Bound<'_, PyAny>>,
+        velocity: Option<&Bound<'_, PyAny>>,
+    ) -> Result<(), BindingError> {
+        self.usable()?;
+        let position = position.map(|p| read_vec3(p, "position")).transpose()?;
+        let velocity = velocity.map(|v| read_vec3(v, "velocity")).transpose()?;
+        let sphere = sphere_mut(&mut self.run)?;
+        sphere.motion = Motion::Manual;
+        if let Some(p) = position {
+            sphere.centre = p;
+        }
+        if let Some(v) = velocity {
+            sphere.velocity = v;
+        }
+        Ok(())
+    }
+
+    /// The energy books (J) since the start: kinetic, elastic, plastic_work, dissipated,
+    /// external_work, removed, initial, scale (the largest energy scale seen), balance
+    /// (kinetic + elastic + plastic + dissipated + removed − external − initial) and
+    /// relative_error (|balance| / scale).
+    fn energies<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let e = &self.run.sim.energies;
+        let d = PyDict::new(py);
+        for (k, v) in [
+            ("kinetic", e.kinetic),
+            ("elastic", e.elastic),
+            ("plastic_work", e.plastic_work),
+            ("dissipated", e.dissipated),
+            ("external_work", e.external_work),
+            ("removed", e.removed),
+            ("initial", e.initial),
+            ("scale", e.scale),
+            ("balance", e.balance()),
+            ("relative_error", e.relative_error()),
+        ] {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+
+    /// The recorded force rows (at the case's output.force_interval, as in forces.csv),
+    /// shape (M, 7), float64: t (s), indenter centre x, y, z (m), L, F, lateral (N).
+    fn forces<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
+        let rows: Vec<[f64; 7]> = self
+            .run
+            .records
+            .iter()
+            .map(|r| {
+                [
+                    r.t_s,
+                    r.x_m,
+                    r.y_m,
+                    r.z_m,
+                    r.normal_n,
+                    r.tangential_n,
+                    r.lateral_n,
+                ]
+            })
+            .collect();
+        let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+        let arr = Array2::from_shape_vec((rows.len(), 7), flat)
+            .map_err(|e| BindingError::Internal(format!("cannot shape the force rows: {e}")))?;
+        Ok(arr.into_pyarray(py))
+    }
+
+    /// Write the CLI's result files into `dir` (created if needed): forces.csv,
+    /// summary.json, topography.csv, profile.csv, topography.png, particles_final.vtk and
+    /// case.toml (the effective case). Returns the summary as a dict (NaN as None).
+    ///
+    /// Raises:
+    ///     OSError: a folder or file cannot be written.
+    fn save<'py>(&self, py: Python<'py>, dir: PathBuf) -> Result<Bound<'py, PyAny>, BindingError> {
+        self.usable()?;
+        let run = &self.run;
+        let (wall, error, text) = (self.wall, self.error.clone(), self.text.as_str());
+        let json = py
+            .detach(|| {
+                catch_unwind(AssertUnwindSafe(|| {
+                    write_results(&dir, run, text, wall, error)
+                }))
+            })
+            .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))??;
+        Ok(py.import("json")?.call_method1("loads", (json,))?)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Simulation(case={:?}, particles={}, steps={}, time={:.6e} s, end_time={:.6e} s)",
+            self.source,
+            self.run.sim.particles.len(),
+            self.run.sim.step,
+            self.run.sim.time,
+            self.run.end_time()
+        )
+    }
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), BindingError> {
+    let path = dir.join(name);
+    io::write_atomic(&path, bytes).map_err(|source| BindingError::Io { path, source })
+}
+
+/// The CLI's `write_results` (plus case.toml); returns summary.json's text.
+fn write_results(
+    dir: &Path,
+    run: &ScratchRun,
+    case_text: &str,
+    wall: f64,
+    error: Option<String>,
+) -> Result<String, BindingError> {
+    std::fs::create_dir_all(dir).map_err(|source| BindingError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    write(dir, "case.toml", case_text.as_bytes())?;
+    write(dir, "forces.csv", io::forces_csv(&run.records).as_bytes())?;
+    let topo: Topography = run.topography();
+    let level = run.initial_level;
+    let ind = &run.case.indenter;
+    let xmid = ind.start_x + 0.5 * ind.slide_distance;
+    let prof = topo.profile_at(xmid);
+    let groove = Topography::groove(&prof, level);
+    write(dir, "topography.csv", io::topography_csv(&topo).as_bytes())?;
+    write(dir, "profile.csv", io::profile_csv(&prof).as_bytes())?;
+    let span = ind.depth.max(1e-9);
+    write(
+        dir,
+        "topography.png",
+        &io::topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
+    )?;
+    write(
+        dir,
+        "particles_final.vtk",
+        io::snapshot_vtk(&run.sim).as_bytes(),
+    )?;
+    let summary = io::summary(run, groove, wall, rayon::current_num_threads(), error);
+    let json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| BindingError::Internal(format!("cannot write summary.json: {e}")))?;
+    write(dir, "summary.json", json.as_bytes())?;
+    Ok(json)
+}
+
+/// A snapshot of the indenter (a rigid sphere), from `Simulation.indenter`.
+///
+/// Forces in N: `force` is the force of the specimen on the indenter at the last step;
+/// `load` = (L, F, lateral) = (force_z, −force_x, force_y): the normal load, the force
+/// resisting the slide along +x, and the lateral force.
+#[pyclass(frozen, module = "fvpm", name = "Indenter")]
+pub(crate) struct PyIndenter {
+    position: [f64; 3],
+    velocity: [f64; 3],
+    force: [f64; 3],
+    load: (f64, f64, f64),
+    radius: f64,
+    motion: &'static str,
+}
+
+fn tuple3(v: [f64; 3]) -> (f64, f64, f64) {
+    (v[0], v[1], v[2])
+}
+
+#[pymethods]
+impl PyIndenter {
+    /// Centre of the sphere (m).
+    #[getter]
+    fn position(&self) -> (f64, f64, f64) {
+        tuple3(self.position)
+    }
+
+    /// Velocity of the sphere (m/s): over the last step on a path, the set one if manual.
+    #[getter]
+    fn velocity(&self) -> (f64, f64, f64) {
+        tuple3(self.velocity)
+    }
+
+    /// Force of the specimen on the indenter at the last step (N).
+    #[getter]
+    fn force(&self) -> (f64, f64, f64) {
+        tuple3(self.force)
+    }
+
+    /// (L, F, lateral) (N): normal load (+z), tangential force (−x), lateral force (+y).
+    #[getter]
+    fn load(&self) -> (f64, f64, f64) {
+        self.load
+    }
+
+    /// Sphere radius R (m).
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// "path" (the case's descent and slide) or "manual" (after `set_indenter`).
+    #[getter]
+    fn motion(&self) -> &'static str {
+        self.motion
+    }
+
+    fn __repr__(&self) -> String {
+        let p = self.position;
+        let (l, f, lat) = self.load;
+        format!(
+            "Indenter(position=({:.6e}, {:.6e}, {:.6e}), motion={:?}, load=(L={l:.6e}, F={f:.6e}, lateral={lat:.6e}))",
+            p[0], p[1], p[2], self.motion
+        )
+    }
+}
