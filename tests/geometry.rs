@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops read like the formulas they check
 //! Exactness of the box-kernel geometry against independent references
 //! (issue: geometry foundation, tests 1–7; `docs/theory.md` §3, T1–T13).
 

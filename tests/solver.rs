@@ -340,7 +340,7 @@ fn homogeneous_compression_follows_johnson_cook() {
     let v0 = rate * len;
     let mut mat = Material::copper_seed();
     mat.damage = None;
-    let jc = mat.strength.clone();
+    let jc = mat.strength;
     let mut s = setup(x.clone(), dx, mat);
     // groups: 0 roller x, 1 roller y, 2 roller z (bottom), 3 platen (top), 4 x & y, ...
     let mut groups = Vec::new();

@@ -1,3 +1,9 @@
+#![allow(
+    clippy::needless_range_loop,
+    clippy::clone_on_copy,
+    clippy::field_reassign_with_default,
+    clippy::manual_is_multiple_of
+)] // exploratory study tools
 use fvpm_core::material::Material;
 use fvpm_core::solver::{Kind, Setup, Simulation, VelocityBc};
 fn main() {

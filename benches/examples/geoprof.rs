@@ -1,3 +1,9 @@
+#![allow(
+    clippy::needless_range_loop,
+    clippy::clone_on_copy,
+    clippy::field_reassign_with_default,
+    clippy::manual_is_multiple_of
+)] // exploratory study tools
 //! Profiling driver for `geometry::compute_into`.
 //!
 //! `geoprof [N] [cloud] [reps]` with cloud one of `jitter` (h = 0.75 Δx, jitter 0.1, the

@@ -1,3 +1,9 @@
+#![allow(
+    clippy::needless_range_loop,
+    clippy::clone_on_copy,
+    clippy::field_reassign_with_default,
+    clippy::manual_is_multiple_of
+)] // exploratory study tools
 use fvpm_core::case;
 use fvpm_core::scratch::ScratchRun;
 use std::time::Instant;

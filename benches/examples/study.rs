@@ -1,3 +1,9 @@
+#![allow(
+    clippy::needless_range_loop,
+    clippy::clone_on_copy,
+    clippy::field_reassign_with_default,
+    clippy::manual_is_multiple_of
+)] // exploratory study tools
 //! Solver study (docs/solver-study.md): energy of the vibrating bar, stability limit in
 //! CFL, homogeneous compression diagnostics. Drives only the public API.
 //!

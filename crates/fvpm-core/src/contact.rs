@@ -147,7 +147,7 @@ impl Tool {
             }
             Tool::Plane(p) => {
                 let nn = dot(p.normal, p.normal);
-                if !((nn - 1.0).abs() < 1e-9) {
+                if (nn - 1.0).abs() >= 1e-9 || nn.is_nan() {
                     return Err("plane normal must be a unit vector".into());
                 }
                 (p.stiffness, p.damping, p.friction, &p.motion)

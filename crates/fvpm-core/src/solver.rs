@@ -216,9 +216,9 @@ impl VelocityBc {
         b
     }
     fn apply(&self, v: &mut [f64; 3]) {
-        for a in 0..3 {
-            if self.mask[a] {
-                v[a] = self.velocity[a];
+        for ((c, &held), &value) in v.iter_mut().zip(&self.mask).zip(&self.velocity) {
+            if held {
+                *c = value;
             }
         }
     }
@@ -1037,9 +1037,9 @@ impl Simulation {
                 ];
                 if let Kind::Prescribed(k) = p.kind[i] {
                     let bc = &groups[k as usize];
-                    for c in 0..3 {
-                        if bc.mask[c] {
-                            acc[c] = 0.0;
+                    for (c, &held) in acc.iter_mut().zip(&bc.mask) {
+                        if held {
+                            *c = 0.0;
                         }
                     }
                 }
