@@ -84,7 +84,7 @@ impl Default for Output {
             dir: PathBuf::from("out"),
             force_interval: 2e-8,
             snapshot_interval: 0.0,
-            topography_resolution: 0.25,
+            topography_resolution: 0.5,
         }
     }
 }

@@ -197,7 +197,11 @@ impl ScratchRun {
         let res = self.case.output.topography_resolution * self.finest_spacing;
         let x0 = ind.start_x - ind.radius;
         let x1 = ind.start_x + ind.slide_distance + ind.radius;
-        let half_w = 1.2 * ind.radius;
+        // across the scratch: 1.2 R, but inside the refined core (only its particles are
+        // sampled: at its edge the missing hull particles would read as a false ridge)
+        let half_w = (1.2 * ind.radius)
+            .min(self.case.specimen.refined_radius - 2.0 * self.finest_spacing)
+            .max(self.finest_spacing);
         let nx = ((x1 - x0) / res).ceil() as usize + 1;
         let ny = (2.0 * half_w / res).ceil() as usize + 1;
         let p = &self.sim.particles;

@@ -407,6 +407,10 @@ pub struct Simulation {
     boxes: Boxes,
     nb: Neighbours,
     geo: Geometry,
+    /// β_pq per CSR entry, formed once per geometry update (exactly antisymmetric).
+    beta: Vec<[f64; 3]>,
+    /// Finite-volume length ℓ_i = 2V_i/(Σ_j|β_ij| + |B_i|) per particle, per geometry update.
+    ell: Vec<f64>,
     x_build: Vec<[f64; 3]>,
     skin: f64,
     /// Cached per-material constants (K, G, c_p, c_s, ρ0).
@@ -612,6 +616,8 @@ impl Simulation {
             boxes: Boxes::default(),
             nb: Neighbours::default(),
             geo: Geometry::default(),
+            beta: Vec::new(),
+            ell: Vec::new(),
             x_build: Vec::new(),
             skin: if n > 0 {
                 setup.options.skin_fraction * hmin
@@ -728,22 +734,11 @@ impl Simulation {
     }
 
     fn particle_length_and_stiffening(&self, i: usize) -> (f64, f64) {
-        let mut sb = 0.0;
-        for e in self.nb.row(i) {
-            let b = self.geo.beta(&self.nb, e);
-            sb += dot(b, b).sqrt();
-        }
-        sb += dot(self.geo.boundary[i], self.geo.boundary[i]).sqrt();
-        let ell = if sb > 0.0 {
-            2.0 * self.geo.volume[i] / sb
-        } else {
-            f64::INFINITY
-        };
         let lam = self.correction[i]
             .iter()
             .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
             .fold(1.0, f64::max);
-        (ell, lam)
+        (self.ell[i], lam)
     }
 
     /// Per-particle stable step at Courant number 1 (∞ for inactive particles).
@@ -782,6 +777,25 @@ impl Simulation {
             self.neighbour_builds += 1;
         }
         geometry::compute_into(&mut self.geo, &self.boxes, &p.x, &p.active, &self.nb);
+        let (nb, geo) = (&self.nb, &self.geo);
+        self.beta.resize(nb.index.len(), [0.0; 3]);
+        self.beta
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(e, b)| *b = geo.beta(nb, e));
+        let beta = &self.beta;
+        self.ell.resize(p.len(), 0.0);
+        self.ell.par_iter_mut().enumerate().for_each(|(i, l)| {
+            let mut sb = dot(geo.boundary[i], geo.boundary[i]).sqrt();
+            for e in nb.row(i) {
+                sb += dot(beta[e], beta[e]).sqrt();
+            }
+            *l = if sb > 0.0 {
+                2.0 * geo.volume[i] / sb
+            } else {
+                f64::INFINITY
+            };
+        });
     }
 
     /// L_i from the current velocities and geometry (S2).
@@ -789,6 +803,7 @@ impl Simulation {
         let p = &self.particles;
         let nb = &self.nb;
         let geo = &self.geo;
+        let beta = &self.beta;
         let corrected = self.options.corrected_gradient;
         let max_corr = self.options.max_correction;
         self.velocity_gradient
@@ -808,7 +823,7 @@ impl Simulation {
                     if !p.active[j] {
                         continue;
                     }
-                    let b = geo.beta(nb, e);
+                    let b = beta[e];
                     for a in 0..3 {
                         let dv = 0.5 * (p.v[j][a] - p.v[i][a]);
                         let dx = 0.5 * (p.x[j][a] - p.x[i][a]);
@@ -881,6 +896,7 @@ impl Simulation {
         let p = &self.particles;
         let nb = &self.nb;
         let geo = &self.geo;
+        let beta = &self.beta;
         let l = &self.velocity_gradient;
         let opts = self.options;
         let consts = &self.consts;
@@ -916,7 +932,7 @@ impl Simulation {
                 if !p.active[j] {
                     continue;
                 }
-                let b = geo.beta(nb, e);
+                let b = beta[e];
                 let bn = dot(b, b).sqrt();
                 if bn == 0.0 {
                     continue;
@@ -1307,7 +1323,7 @@ impl Simulation {
                 && !self
                     .nb
                     .row(i)
-                    .any(|e| self.geo.beta(&self.nb, e).iter().any(|&b| b != 0.0))
+                    .any(|e| self.beta[e].iter().any(|&b| b != 0.0))
         });
         if let Some(i) = isolated {
             return Err(SolverError::Isolated {

@@ -1,0 +1,137 @@
+//! The scratch test end to end on a coarse specimen (issue: the scratch, validation tests
+//! 2–4), and determinism of a whole run across thread counts.
+
+use fvpm_core::case;
+use fvpm_core::scratch::{ScratchRun, Topography};
+
+fn case_text() -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
+    std::fs::read_to_string(path).expect("cases/scratch.toml")
+}
+
+/// The seed case at 1/8 of an indenter diameter per particle on a smaller specimen:
+/// descent to `depth`, then a slide of 2.5 R.
+fn coarse(depth: f64) -> ScratchRun {
+    let overrides: Vec<String> = [
+        "specimen.finest_spacing=40e-6".to_string(),
+        "specimen.refined_radius=200e-6".to_string(),
+        "specimen.total_radius=0.7e-3".to_string(),
+        "specimen.scratch_length=0.8e-3".to_string(),
+        "indenter.start_x=0.15e-3".to_string(),
+        "indenter.slide_distance=0.5e-3".to_string(),
+        format!("indenter.depth={depth:e}"),
+    ]
+    .to_vec();
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    ScratchRun::new(&c).unwrap()
+}
+
+#[test]
+fn coarse_scratch_loads_symmetry_and_contact() {
+    let mut run = coarse(20e-6);
+    while !run.finished() {
+        run.step().unwrap();
+    }
+    let topo = run.topography();
+    let ind = run.case.indenter.clone();
+    let xmid = ind.start_x + 0.5 * ind.slide_distance;
+    let prof = topo.profile_at(xmid);
+    let groove = Topography::groove(&prof, run.initial_level);
+    let s = fvpm_core::io::summary(&run, groove, 0.0, 1, None);
+    println!(
+        "coarse h_s = 20 µm: {} particles, {} steps, L = {:.2} ± {:.2} N, F = {:.2} ± {:.2} N, lateral {:.3} N, groove depth {:.1} µm, width {:.0} µm, pile-up {:.1} µm, max centre penetration {:.3} of 2h, energy error {:.3}",
+        s.particles,
+        s.steps,
+        s.normal_load_mean_N,
+        s.normal_load_std_N,
+        s.tangential_force_mean_N,
+        s.tangential_force_std_N,
+        s.lateral_force_mean_N,
+        1e6 * s.groove_depth_m,
+        1e6 * s.groove_width_m,
+        1e6 * s.pileup_height_m,
+        s.max_penetration_fraction,
+        s.energy_balance_error
+    );
+    // 4: steady loads inside the range spanned by the references at 20 µm
+    // (validation-data §4.4 model: L ≈ 7.6 N, F ≈ 1.5 N, a lower estimate; peer codes on the
+    // same scene: L 21–24 N, F 5–7.5 N): L in 6–30 N, F in 1.2–10 N.
+    assert!(
+        (6.0..=30.0).contains(&s.normal_load_mean_N),
+        "L = {}",
+        s.normal_load_mean_N
+    );
+    assert!(
+        (1.2..=10.0).contains(&s.tangential_force_mean_N),
+        "F = {}",
+        s.tangential_force_mean_N
+    );
+    // 2: a frictionless scratch on a specimen symmetric about y = 0 has no mean lateral
+    // force (within 5 % of L) and a groove symmetric about the scratch plane (the profile
+    // at ±y agrees within 10 % of the groove depth)
+    assert!(
+        s.lateral_force_mean_N.abs() <= 0.05 * s.normal_load_mean_N,
+        "lateral {} vs L {}",
+        s.lateral_force_mean_N,
+        s.normal_load_mean_N
+    );
+    let n = prof.len();
+    let mut asym: f64 = 0.0;
+    for k in 0..n / 2 {
+        let (a, b) = (prof[k].1, prof[n - 1 - k].1);
+        if a.is_finite() && b.is_finite() {
+            asym = asym.max((a - b).abs());
+        }
+    }
+    assert!(
+        asym <= 0.1 * s.groove_depth_m,
+        "profile asymmetry {asym:e} m vs groove depth {:e} m",
+        s.groove_depth_m
+    );
+    // the groove is there: deeper than a third of the indentation depth
+    assert!(
+        s.groove_depth_m > 20e-6 / 3.0,
+        "groove depth {}",
+        s.groove_depth_m
+    );
+    // 3: no particle centre ever ends inside the indenter by more than 1/2 of its box width
+    assert!(
+        s.max_penetration_fraction <= 0.5,
+        "max centre penetration {} of 2h",
+        s.max_penetration_fraction
+    );
+    assert!(
+        s.energy_balance_error < 0.1,
+        "energy error {}",
+        s.energy_balance_error
+    );
+}
+
+#[test]
+fn whole_run_is_bit_identical_on_one_and_two_threads() {
+    let run_with = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut run = coarse(30e-6);
+                for _ in 0..300 {
+                    run.step().unwrap();
+                }
+                let p = &run.sim.particles;
+                let mut bits: Vec<u64> =
+                    p.x.iter()
+                        .chain(&p.v)
+                        .flatten()
+                        .chain(p.s.iter().flatten())
+                        .chain(&p.eps_p)
+                        .map(|v| v.to_bits())
+                        .collect();
+                bits.extend(run.sim.tool_forces[0].iter().map(|v| v.to_bits()));
+                bits.push(run.sim.energies.plastic_work.to_bits());
+                bits
+            })
+    };
+    assert_eq!(run_with(1), run_with(2));
+}
