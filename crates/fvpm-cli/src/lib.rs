@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use fvpm_core::case::{self, LoadedCase};
 use fvpm_core::io;
-use fvpm_core::scratch::{ScratchRun, Topography};
+use fvpm_core::scratch::ScratchRun;
 
 /// Exit code for a bad case or bad arguments.
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -167,41 +167,6 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("writing {}", dir.join(name).display()))
 }
 
-fn write_results(
-    dir: &Path,
-    run: &ScratchRun,
-    wall: f64,
-    error: Option<String>,
-) -> Result<fvpm_core::io::Summary> {
-    write(dir, "forces.csv", io::forces_csv(&run.records).as_bytes())?;
-    let topo: Topography = run.topography();
-    let level = run.initial_level;
-    let ind = &run.case.indenter;
-    let xmid = ind.start_x + 0.5 * ind.slide_distance;
-    let prof = topo.profile_at(xmid);
-    let groove = Topography::groove(&prof, level);
-    write(dir, "topography.csv", io::topography_csv(&topo).as_bytes())?;
-    write(dir, "profile.csv", io::profile_csv(&prof).as_bytes())?;
-    let span = ind.depth.max(1e-9);
-    write(
-        dir,
-        "topography.png",
-        &io::topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
-    )?;
-    write(
-        dir,
-        "particles_final.vtk",
-        io::snapshot_vtk(&run.sim).as_bytes(),
-    )?;
-    let summary = io::summary(run, groove, wall, rayon::current_num_threads(), error);
-    write(
-        dir,
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    Ok(summary)
-}
-
 fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
     let t0 = Instant::now();
     let mut run = match build(loaded) {
@@ -287,7 +252,8 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
         b.finish_and_clear();
     }
     let wall = t0.elapsed().as_secs_f64();
-    let summary = write_results(&dir, &run, wall, failure.clone())?;
+    let summary = io::write_results(&dir, &run, None, wall, failure.clone())
+        .with_context(|| format!("writing the results into {}", dir.display()))?;
     if let Some(e) = failure {
         eprintln!("fvpm: stopped: {e}");
         eprintln!(

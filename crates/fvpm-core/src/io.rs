@@ -300,3 +300,49 @@ pub fn snapshot_vtk(sim: &Simulation) -> String {
     }
     s
 }
+
+/// Write a scratch run's results into `dir` (created if needed): forces.csv,
+/// topography.csv/png, profile.csv (mid-slide), particles_final.vtk, summary.json, and the
+/// case text as case.toml when given. Returns the summary. Used by every front end.
+pub fn write_results(
+    dir: &Path,
+    run: &ScratchRun,
+    case_text: Option<&str>,
+    wall_seconds: f64,
+    error: Option<String>,
+) -> std::io::Result<Summary> {
+    std::fs::create_dir_all(dir)?;
+    if let Some(text) = case_text {
+        write_atomic(&dir.join("case.toml"), text.as_bytes())?;
+    }
+    write_atomic(&dir.join("forces.csv"), forces_csv(&run.records).as_bytes())?;
+    let topo = run.topography();
+    let level = run.initial_level;
+    let ind = &run.case.indenter;
+    let prof = topo.profile_at(ind.start_x + 0.5 * ind.slide_distance);
+    let groove = Topography::groove(&prof, level);
+    write_atomic(
+        &dir.join("topography.csv"),
+        topography_csv(&topo).as_bytes(),
+    )?;
+    write_atomic(&dir.join("profile.csv"), profile_csv(&prof).as_bytes())?;
+    let span = ind.depth.max(1e-9);
+    write_atomic(
+        &dir.join("topography.png"),
+        &topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
+    )?;
+    write_atomic(
+        &dir.join("particles_final.vtk"),
+        snapshot_vtk(&run.sim).as_bytes(),
+    )?;
+    let s = summary(
+        run,
+        groove,
+        wall_seconds,
+        rayon::current_num_threads(),
+        error,
+    );
+    let json = serde_json::to_string_pretty(&s).map_err(std::io::Error::other)?;
+    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    Ok(s)
+}

@@ -197,43 +197,45 @@ impl ScratchRun {
         let res = self.case.output.topography_resolution * self.finest_spacing;
         let x0 = ind.start_x - ind.radius;
         let x1 = ind.start_x + ind.slide_distance + ind.radius;
-        // across the scratch: 1.2 R, but inside the refined core (only its particles are
-        // sampled: at its edge the missing hull particles would read as a false ridge)
-        let half_w = (1.2 * ind.radius)
-            .min(self.case.specimen.refined_radius - 2.0 * self.finest_spacing)
-            .max(self.finest_spacing);
+        // across the scratch: 1.5 R on each side, enough for the pile-up ridges
+        let half_w = 1.5 * ind.radius;
         let nx = ((x1 - x0) / res).ceil() as usize + 1;
         let ny = (2.0 * half_w / res).ceil() as usize + 1;
         let p = &self.sim.particles;
         let zmin = self.surface_z - ind.depth - 4.0 * self.finest_spacing;
-        // the grid lies over the refined core; coarser hull particles (outside it) would only
-        // widen the search bins
-        let fine = 1.5 * self.finest_spacing;
+        let ell_of = |i: usize| (p.mass[i] / p.rho[i]).cbrt();
         let sel: Vec<usize> = (0..p.len())
             .filter(|&i| {
+                let reach = 2.0 * ell_of(i);
                 p.active[i]
-                    && (p.mass[i] / p.rho[i]).cbrt() <= fine
-                    && p.x[i][2] > zmin
-                    && p.x[i][0] > x0 - 4.0 * self.finest_spacing - 2.0 * p.h[i]
-                    && p.x[i][0] < x1 + 4.0 * self.finest_spacing + 2.0 * p.h[i]
-                    && p.x[i][1].abs() < half_w + 4.0 * self.finest_spacing + 2.0 * p.h[i]
+                    && p.x[i][2] + reach > zmin
+                    && p.x[i][0] + reach > x0
+                    && p.x[i][0] - reach < x1
+                    && p.x[i][1].abs() - reach < half_w
             })
             .collect();
-        let ell: Vec<f64> = sel.iter().map(|&i| (p.mass[i] / p.rho[i]).cbrt()).collect();
+        let ell: Vec<f64> = sel.iter().map(|&i| ell_of(i)).collect();
         let vol: Vec<f64> = sel.iter().map(|&i| p.mass[i] / p.rho[i]).collect();
         let lmax = ell.iter().cloned().fold(0.0, f64::max).max(1e-300);
-        // 2-D bins of width 2 lmax over (x, y)
-        let cell = 2.0 * lmax;
-        let bx0 = x0 - 2.0 * cell;
-        let by0 = -half_w - 2.0 * cell;
-        let nbx = ((x1 - x0) / cell).ceil() as usize + 5;
-        let nby = ((2.0 * half_w) / cell).ceil() as usize + 5;
+        // 2-D bins of the finest kernel reach; every particle is registered in all the bins
+        // its support (radius 2ℓ_i) touches, so a query reads one bin whatever the sizes
+        let cell = 2.0 * self.finest_spacing;
+        let bx0 = x0 - cell;
+        let by0 = -half_w - cell;
+        let nbx = ((x1 - x0) / cell).ceil() as usize + 3;
+        let nby = ((2.0 * half_w) / cell).ceil() as usize + 3;
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbx * nby];
         for (k, &i) in sel.iter().enumerate() {
-            let bx = ((p.x[i][0] - bx0) / cell).floor();
-            let by = ((p.x[i][1] - by0) / cell).floor();
-            if bx >= 0.0 && by >= 0.0 && (bx as usize) < nbx && (by as usize) < nby {
-                bins[by as usize * nbx + bx as usize].push(k as u32);
+            let r = 2.0 * ell[k];
+            let bin = |v: f64, o: f64, nmax: usize| -> usize {
+                (((v - o) / cell).floor().max(0.0) as usize).min(nmax - 1)
+            };
+            let (ax0, ax1) = (bin(p.x[i][0] - r, bx0, nbx), bin(p.x[i][0] + r, bx0, nbx));
+            let (ay0, ay1) = (bin(p.x[i][1] - r, by0, nby), bin(p.x[i][1] + r, by0, nby));
+            for by in ay0..=ay1 {
+                for bx in ax0..=ax1 {
+                    bins[by * nbx + bx].push(k as u32);
+                }
             }
         }
         let zmax = sel
@@ -247,20 +249,12 @@ impl ScratchRun {
             .map(|q| {
                 let (ix, iy) = (q % nx, q / nx);
                 let (qx, qy) = (x0 + ix as f64 * res, -half_w + iy as f64 * res);
-                let bx = ((qx - bx0) / cell).floor() as isize;
-                let by = ((qy - by0) / cell).floor() as isize;
-                let mut near = Vec::new();
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let (cx, cy) = (bx + dx, by + dy);
-                        if cx >= 0 && cy >= 0 && (cx as usize) < nbx && (cy as usize) < nby {
-                            near.extend_from_slice(&bins[cy as usize * nbx + cx as usize]);
-                        }
-                    }
-                }
+                let bx = (((qx - bx0) / cell).floor().max(0.0) as usize).min(nbx - 1);
+                let by = (((qy - by0) / cell).floor().max(0.0) as usize).min(nby - 1);
+                let near = &bins[by * nbx + bx];
                 let phi = |z: f64| -> f64 {
                     let mut s = 0.0;
-                    for &k in &near {
+                    for &k in near {
                         let i = sel[k as usize];
                         let d = [p.x[i][0] - qx, p.x[i][1] - qy, p.x[i][2] - z];
                         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / ell[k as usize];

@@ -25,7 +25,7 @@ use std::time::Instant;
 use fvpm_core::case::{self, Case};
 use fvpm_core::contact::{Motion, Sphere, Tool};
 use fvpm_core::io;
-use fvpm_core::scratch::{ScratchRun, Topography};
+use fvpm_core::scratch::ScratchRun;
 use fvpm_core::solver::SolverError;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
@@ -674,12 +674,8 @@ impl PySimulation {
     }
 }
 
-fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), BindingError> {
-    let path = dir.join(name);
-    io::write_atomic(&path, bytes).map_err(|source| BindingError::Io { path, source })
-}
-
-/// The CLI's `write_results` (plus case.toml); returns summary.json's text.
+/// Write the run's results with the core's [`io::write_results`] (plus case.toml);
+/// returns summary.json's text.
 fn write_results(
     dir: &Path,
     run: &ScratchRun,
@@ -687,36 +683,14 @@ fn write_results(
     wall: f64,
     error: Option<String>,
 ) -> Result<String, BindingError> {
-    std::fs::create_dir_all(dir).map_err(|source| BindingError::Io {
-        path: dir.to_path_buf(),
-        source,
+    let summary = io::write_results(dir, run, Some(case_text), wall, error).map_err(|source| {
+        BindingError::Io {
+            path: dir.to_path_buf(),
+            source,
+        }
     })?;
-    write(dir, "case.toml", case_text.as_bytes())?;
-    write(dir, "forces.csv", io::forces_csv(&run.records).as_bytes())?;
-    let topo: Topography = run.topography();
-    let level = run.initial_level;
-    let ind = &run.case.indenter;
-    let xmid = ind.start_x + 0.5 * ind.slide_distance;
-    let prof = topo.profile_at(xmid);
-    let groove = Topography::groove(&prof, level);
-    write(dir, "topography.csv", io::topography_csv(&topo).as_bytes())?;
-    write(dir, "profile.csv", io::profile_csv(&prof).as_bytes())?;
-    let span = ind.depth.max(1e-9);
-    write(
-        dir,
-        "topography.png",
-        &io::topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
-    )?;
-    write(
-        dir,
-        "particles_final.vtk",
-        io::snapshot_vtk(&run.sim).as_bytes(),
-    )?;
-    let summary = io::summary(run, groove, wall, rayon::current_num_threads(), error);
-    let json = serde_json::to_string_pretty(&summary)
-        .map_err(|e| BindingError::Internal(format!("cannot write summary.json: {e}")))?;
-    write(dir, "summary.json", json.as_bytes())?;
-    Ok(json)
+    serde_json::to_string_pretty(&summary)
+        .map_err(|e| BindingError::Internal(format!("cannot write summary.json: {e}")))
 }
 
 /// A snapshot of the indenter (a rigid sphere), from `Simulation.indenter`.
