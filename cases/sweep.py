@@ -86,7 +86,7 @@ def main() -> int:
         f"Finest spacing {args.spacing * 1e6:.2f} um, slide {args.slide * 1e3:.2f} mm, "
         "cases/scratch.toml otherwise. Command: "
         f"`python3 cases/sweep.py --spacing {args.spacing:g} --depths "
-        + " ".join(f"{d:g}" for d in args.depths) + "`.",
+        + " ".join(f"{d:g}" for d in args.depths) + f" --slide {args.slide:g}`.",
         "Model: validation-data.md section 4.4 (fully plastic, a lower estimate).",
         "",
         "| h_s (um) | particles | wall (s) | L (N) | model L (N) | L/model | F (N) | model F (N) | F/model | peak L descent (N) | deleted | groove depth (um) | energy error |",
