@@ -486,6 +486,9 @@ fn bad_input_is_an_error() {
     assert!(box_geometry(&[[0.0; 3]], &[0.0]).is_err());
     assert!(box_geometry(&[[0.0; 3]], &[-1.0]).is_err());
     assert!(box_geometry(&[[0.0; 3]], &[1.0, 1.0]).is_err());
+    // boxes that overflow f64 are input errors, not panics or NaN
+    assert!(box_geometry(&[[1e308, 0.0, 0.0]], &[1e308]).is_err());
+    assert!(box_geometry(&[[0.0; 3]], &[1.7e308]).is_err());
     let msg = box_geometry(&[[0.0; 3], [1.0; 3]], &[1.0, f64::INFINITY])
         .unwrap_err()
         .to_string();

@@ -120,6 +120,12 @@ pub fn validate(x: &[[f64; 3]], h: &[f64]) -> Result<(), GeometryError> {
                 value: v,
             });
         }
+        let box_ok = x[i]
+            .iter()
+            .all(|&c| (c - v).is_finite() && (c + v).is_finite());
+        if !(box_ok && (2.0 * v).powi(3).is_finite()) {
+            return Err(GeometryError::BoxOverflow { particle: i });
+        }
     }
     Ok(())
 }

@@ -22,6 +22,9 @@ pub enum GeometryError {
     /// A half-width is zero, negative, NaN or infinite.
     #[error("particle {particle}: half-width is {value} (must be finite and > 0)")]
     BadHalfWidth { particle: usize, value: f64 },
+    /// x ± h or the box volume (2h)³ overflows the floating-point range.
+    #[error("particle {particle}: its box (x ± h) or its volume (2h)³ is not finite in f64")]
+    BoxOverflow { particle: usize },
     /// More particles than the 32-bit neighbour indices can address.
     #[error("{count} particles: at most {max} are supported")]
     TooManyParticles { count: usize, max: usize },

@@ -140,7 +140,8 @@ impl From<BindingError> for PyErr {
                     e @ (GeometryError::LengthMismatch { .. }
                     | GeometryError::NonFinitePosition { .. }
                     | GeometryError::BadHalfWidth { .. }
-                    | GeometryError::TooManyParticles { .. }),
+                    | GeometryError::TooManyParticles { .. }
+                    | GeometryError::BoxOverflow { .. }),
                 ) => input(e.to_string()),
                 BindingError::Case(CaseError::Read { file, source }) => {
                     os_error(&PathBuf::from(file), &source)
