@@ -10,21 +10,7 @@ use fvpm_core::scene::{
     box_lattice, cylinder_lattice, scratch_specimen, Axis, SceneError, ScratchSpecimenParams,
     Specimen,
 };
-use fvpm_tests::{boxes, sigma_at, union_volume};
-
-/// splitmix64 (Steele, Lea, Flood 2014), uniform f64 in [0, 1).
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use fvpm_tests::{boxes, sigma_at, union_volume, Rng};
 
 /// Distance from p to the segment (0,0,0)–(L,0,0), written independently of the library.
 fn dist_to_centre_line(p: [f64; 3], l: f64) -> f64 {
@@ -122,17 +108,17 @@ fn assert_no_holes(s: &Specimen, n: usize, seed: u64) {
     let r = lay.radius[lay.hull_count()];
     let dx0 = lay.spacing[0];
     let (lo, hi) = boxes(&s.x, &s.h);
-    let mut rng = SplitMix64(seed);
+    let mut rng = Rng::new(seed);
     let mut tested = 0;
     while tested < n {
         let p = [
-            -r + (l + 2.0 * r) * rng.next_f64(),
+            -r + (l + 2.0 * r) * rng.uniform(),
             if lay.half {
-                r * rng.next_f64()
+                r * rng.uniform()
             } else {
-                r * (2.0 * rng.next_f64() - 1.0)
+                r * (2.0 * rng.uniform() - 1.0)
             },
-            s.surface_z - dx0 - r * rng.next_f64(),
+            s.surface_z - dx0 - r * rng.uniform(),
         ];
         if dist_to_centre_line(p, l) >= r {
             continue;
@@ -154,14 +140,14 @@ fn default_half_specimen_has_no_holes() {
     // and the strip next to the symmetry plane is covered
     let lay = s.layout.as_ref().unwrap();
     let (lo, hi) = boxes(&s.x, &s.h);
-    let mut rng = SplitMix64(3);
+    let mut rng = Rng::new(3);
     let mut tested = 0;
     while tested < 1000 {
         let r = lay.radius[lay.hull_count()];
         let p = [
-            -r + (lay.scratch_length + 2.0 * r) * rng.next_f64(),
-            1e-3 * lay.spacing[0] * rng.next_f64(),
-            -r * rng.next_f64(),
+            -r + (lay.scratch_length + 2.0 * r) * rng.uniform(),
+            1e-3 * lay.spacing[0] * rng.uniform(),
+            -r * rng.uniform(),
         ];
         if dist_to_centre_line(p, lay.scratch_length) >= r {
             continue;
@@ -464,15 +450,15 @@ fn top_surface_is_flat() {
         );
         let r = lay.radius[lay.hull_count()];
         let l = lay.scratch_length;
-        let mut rng = SplitMix64(5 + half as u64);
+        let mut rng = Rng::new(5 + half as u64);
         let mut tested = 0;
         while tested < 2000 {
             let q = [
-                -r + (l + 2.0 * r) * rng.next_f64(),
+                -r + (l + 2.0 * r) * rng.uniform(),
                 if half {
-                    r * rng.next_f64()
+                    r * rng.uniform()
                 } else {
-                    r * (2.0 * rng.next_f64() - 1.0)
+                    r * (2.0 * rng.uniform() - 1.0)
                 },
                 s.surface_z - 1e-3 * dx0,
             ];

@@ -751,7 +751,7 @@ impl Simulation {
                 if !p.active[i] {
                     return f64::INFINITY;
                 }
-                let (ell, _lam) = self.particle_length_and_stiffening(i);
+                let ell = self.ell[i];
                 let c = self.consts[p.material[i] as usize].cp;
                 // ℓ_i = 2V_i/Σ|β|. No extra factor for the corrected gradient's C_i: the
                 // scheme was measured stable to C ≈ 1 with free surfaces and C_i up to ~6
