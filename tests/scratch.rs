@@ -135,3 +135,57 @@ fn whole_run_is_bit_identical_on_one_and_two_threads() {
     };
     assert_eq!(run_with(1), run_with(2));
 }
+
+/// Issue "scratch", validation test 1 (the CI version): Hertz. An elastic copper
+/// half-space (yield stress 1 TPa) indented slowly (5 m/s, δ/R = 0.02) by the rigid
+/// sphere R = 200 µm; at full depth the contact radius a = √(Rδ) spans 4 particles of
+/// 7 µm. Reference: F = (4/3) E* R^½ δ^{3/2}, E* = E/(1 − ν²); tolerance 10 % at a/Δx ≥ 4.
+/// The specimen is a graded hemisphere (12 Δx core, growth 1.25) of 600 µm = 21 a
+/// radius with its outer hull fixed; the finite size stiffens it by about 2 % (a point
+/// load's surface deflection at 21 a is 0.42 a/21a of δ).
+#[test]
+fn hertz_elastic_indentation() {
+    let r: f64 = 200e-6;
+    let dx: f64 = 7e-6;
+    let depth = 0.02 * r;
+    let speed = 5.0;
+    let overrides: Vec<String> = vec![
+        format!("specimen.finest_spacing={dx:e}"),
+        format!("specimen.refined_radius={:e}", 12.0 * dx),
+        "specimen.total_radius=600e-6".into(),
+        "specimen.scratch_length=0.0".into(),
+        "specimen.growth=1.25".into(),
+        "indenter.start_x=0.0".into(),
+        "indenter.slide_distance=0.0".into(),
+        format!("indenter.depth={depth:e}"),
+        format!("indenter.descent_speed={speed:e}"),
+        "material.strength.a=1e12".into(),
+        "solver.damage_deletion=false".into(),
+    ];
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    let e = c.material.elastic;
+    let estar = e.youngs_modulus / (1.0 - e.poisson_ratio * e.poisson_ratio);
+    let mut run = ScratchRun::new(&c).unwrap();
+    let mut ratios = Vec::new();
+    let mut next = 0.5;
+    while !run.finished() {
+        run.step().unwrap();
+        // the sphere touches the top of the box union at t = 0 (initial gap 0)
+        let delta = speed * run.sim.time;
+        if delta >= next * depth {
+            let hertz = 4.0 / 3.0 * estar * r.sqrt() * delta.powf(1.5);
+            ratios.push(((r * delta).sqrt() / dx, run.loads().0 / hertz));
+            next += 0.25;
+        }
+    }
+    println!(
+        "Hertz, {} particles: (a/dx, F/F_Hertz) = {ratios:.3?}",
+        run.stats.count
+    );
+    let &(a_dx, ratio) = ratios.last().unwrap();
+    assert!(a_dx >= 3.99, "the contact spans only {a_dx} particles");
+    assert!(
+        (ratio - 1.0).abs() <= 0.10,
+        "F / F_Hertz = {ratio:.3} at a/dx = {a_dx:.1} (tolerance 10 %)"
+    );
+}

@@ -1,5 +1,6 @@
 //! Hertz check: an elastic half-space indented slowly by the rigid sphere; prints F against
-//! (4/3) E* √R δ^{3/2} during the descent. `hertz [finest_spacing] [speed]`.
+//! (4/3) E* √R δ^{3/2} during the descent. `hertz [finest_spacing] [speed] [key=value …]`
+//! (extra arguments are case overrides as with `--set`).
 use fvpm_core::case;
 use fvpm_core::scratch::ScratchRun;
 fn main() {
@@ -12,7 +13,9 @@ fn main() {
     let ov: Vec<String> = vec![
         format!("specimen.finest_spacing={dx:e}"),
         format!("specimen.refined_radius={:e}", 12.0 * dx),
-        format!("specimen.total_radius={:e}", 60.0 * dx),
+        // a fixed outer radius of 600 µm (21 contact radii at δ = 0.02 R), so that refining
+        // does not shrink the specimen
+        "specimen.total_radius=600e-6".into(),
         "specimen.scratch_length=0.0".into(),
         "specimen.growth=1.25".into(),
         "indenter.start_x=0.0".into(),
@@ -22,6 +25,8 @@ fn main() {
         "material.strength.a=1e12".into(),
         "solver.damage_deletion=false".into(),
     ];
+    let mut ov = ov;
+    ov.extend(args.iter().skip(2).cloned());
     let (c, _) = case::parse(&text, "cases/scratch.toml", &ov).unwrap();
     let mut run = ScratchRun::new(&c).unwrap();
     let e = c.material.elastic;

@@ -4,10 +4,17 @@
 //! For a sphere of radius R at x_s and a particle i with box half-width h_i:
 //!
 //! ```text
-//! δ_i = R − dist(x_s, box_i)                      (parry: distance from the centre to the box)
+//! δ_i = h_i − (|x_i − x_s| − R)                   (parry: signed distance from x_i to the sphere)
 //! n_i = (x_i − x_s)/|x_i − x_s|                    (line of centres, as in the seed)
 //! F_i = max(0, k_i δ_i − c_i (v_i − v_s)·n_i) n_i,  k_i = α M ℓ_i,  c_i = 2ζ√(k_i m_i)   (C1)
 //! ```
+//!
+//! The penetration is that of the particle's surface point x_i + h_i n_i on the line of
+//! centres, not of the nearest point of its box: with h/Δx = 0.75 the boxes of a flat
+//! surface overlap, and a box's nearest corner lies up to h_i sideways of the patch the
+//! particle stands for, so the box rule widens the indenter by about h_i. On the Hertz
+//! probe (`benches/examples/hertz.rs`, a/Δx = 2.8–4) the box rule gave F 35–41 % above
+//! Hertz, this rule 1–4 % (`docs/validation.md`).
 //!
 //! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
 //! stiffness factor (default 1): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL step already
@@ -19,11 +26,11 @@
 //! The plane z-wall (point p, unit normal n pointing into the body side): δ_i =
 //! h_i − (x_i − p)·n, force along n.
 //!
-//! The sphere–box distance is answered by parry (`Cuboid::distance_to_local_point`); the
+//! The point–sphere distance is answered by parry (`Ball::distance_to_local_point`); the
 //! broad phase is a per-particle box test |x_i − x_s|_∞ < R + h_i, parallel with rayon.
 
 use parry3d_f64::query::PointQuery;
-use parry3d_f64::shape::Cuboid;
+use parry3d_f64::shape::Ball;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -276,10 +283,12 @@ pub fn tool_forces(
                         if d.iter().any(|c| c.abs() >= s.radius + h[i]) {
                             return [0.0; 3];
                         }
-                        let cub = Cuboid::new(parry3d_f64::math::Vector::new(h[i], h[i], h[i]));
-                        let local = parry3d_f64::math::Vector::new(-d[0], -d[1], -d[2]);
-                        let dist = cub.distance_to_local_point(local, true);
-                        let delta = s.radius - dist;
+                        // the particle's surface point on the line of centres, h_i from
+                        // its centre (C1): parry's signed distance from the centre to the
+                        // sphere, minus h_i
+                        let ball = Ball::new(s.radius);
+                        let local = parry3d_f64::math::Vector::new(d[0], d[1], d[2]);
+                        let delta = h[i] - ball.distance_to_local_point(local, false);
                         let r = dot(d, d).sqrt();
                         if delta <= 0.0 || r == 0.0 {
                             return [0.0; 3];

@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::case::Case;
 use crate::contact::{Motion, Sphere, Tool};
 use crate::scene::{scratch_specimen, SceneError, Specimen, SpecimenStats};
-use crate::solver::{Kind, Setup, Simulation, SolverError};
+use crate::solver::{Kind, Setup, Simulation, SolverError, SymmetryPlane};
 
 /// One row of forces.csv.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -90,6 +90,18 @@ impl ScratchRun {
             materials: vec![case.material],
             groups: Vec::new(),
             tools: vec![Tool::Sphere(sphere)],
+            // the half model's plane y = y0 is a mirror (solver S6)
+            planes: spec
+                .symmetry_plane_y
+                .map(|y0| {
+                    vec![SymmetryPlane {
+                        axis: 1,
+                        position: y0,
+                        body_above: true,
+                        velocity: 0.0,
+                    }]
+                })
+                .unwrap_or_default(),
             options: case.solver,
         };
         let sim = Simulation::new(setup)?;
@@ -129,10 +141,24 @@ impl ScratchRun {
         }
     }
 
-    /// Current (L, F, lateral) in N.
+    /// The half model's symmetry plane y = y0, if any.
+    pub fn mirror_y(&self) -> Option<f64> {
+        self.sim
+            .planes
+            .iter()
+            .find(|p| p.axis == 1)
+            .map(|p| p.position)
+    }
+
+    /// Current (L, F, lateral) in N; for the half model those of the whole body (twice
+    /// the half's normal and tangential loads, no lateral force by symmetry).
     pub fn loads(&self) -> (f64, f64, f64) {
         let f = self.sim.tool_forces[0];
-        (f[2], -f[0], f[1])
+        if self.mirror_y().is_some() {
+            (2.0 * f[2], -2.0 * f[0], 0.0)
+        } else {
+            (f[2], -f[0], f[1])
+        }
     }
 
     fn record(&mut self) {
@@ -204,18 +230,30 @@ impl ScratchRun {
         let p = &self.sim.particles;
         let zmin = self.surface_z - ind.depth - 4.0 * self.finest_spacing;
         let ell_of = |i: usize| (p.mass[i] / p.rho[i]).cbrt();
-        let sel: Vec<usize> = (0..p.len())
-            .filter(|&i| {
-                let reach = 2.0 * ell_of(i);
-                p.active[i]
-                    && p.x[i][2] + reach > zmin
-                    && p.x[i][0] + reach > x0
-                    && p.x[i][0] - reach < x1
-                    && p.x[i][1].abs() - reach < half_w
-            })
-            .collect();
-        let ell: Vec<f64> = sel.iter().map(|&i| ell_of(i)).collect();
-        let vol: Vec<f64> = sel.iter().map(|&i| p.mass[i] / p.rho[i]).collect();
+        let near_scratch = |x: &[f64; 3], reach: f64| {
+            x[2] + reach > zmin
+                && x[0] + reach > x0
+                && x[0] - reach < x1
+                && x[1].abs() - reach < half_w
+        };
+        // the kernel sources: the particles, and in the half model their mirror images
+        let mut pos: Vec<[f64; 3]> = Vec::new();
+        let mut ell: Vec<f64> = Vec::new();
+        let mut vol: Vec<f64> = Vec::new();
+        for i in (0..p.len()).filter(|&i| p.active[i]) {
+            let reach = 2.0 * ell_of(i);
+            let mut images = vec![p.x[i]];
+            if let Some(y0) = self.mirror_y() {
+                images.push([p.x[i][0], 2.0 * y0 - p.x[i][1], p.x[i][2]]);
+            }
+            for x in images {
+                if near_scratch(&x, reach) {
+                    pos.push(x);
+                    ell.push(ell_of(i));
+                    vol.push(p.mass[i] / p.rho[i]);
+                }
+            }
+        }
         let lmax = ell.iter().cloned().fold(0.0, f64::max).max(1e-300);
         // 2-D bins of the finest kernel reach; every particle is registered in all the bins
         // its support (radius 2ℓ_i) touches, so a query reads one bin whatever the sizes
@@ -225,24 +263,20 @@ impl ScratchRun {
         let nbx = ((x1 - x0) / cell).ceil() as usize + 3;
         let nby = ((2.0 * half_w) / cell).ceil() as usize + 3;
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbx * nby];
-        for (k, &i) in sel.iter().enumerate() {
+        for (k, x) in pos.iter().enumerate() {
             let r = 2.0 * ell[k];
             let bin = |v: f64, o: f64, nmax: usize| -> usize {
                 (((v - o) / cell).floor().max(0.0) as usize).min(nmax - 1)
             };
-            let (ax0, ax1) = (bin(p.x[i][0] - r, bx0, nbx), bin(p.x[i][0] + r, bx0, nbx));
-            let (ay0, ay1) = (bin(p.x[i][1] - r, by0, nby), bin(p.x[i][1] + r, by0, nby));
+            let (ax0, ax1) = (bin(x[0] - r, bx0, nbx), bin(x[0] + r, bx0, nbx));
+            let (ay0, ay1) = (bin(x[1] - r, by0, nby), bin(x[1] + r, by0, nby));
             for by in ay0..=ay1 {
                 for bx in ax0..=ax1 {
                     bins[by * nbx + bx].push(k as u32);
                 }
             }
         }
-        let zmax = sel
-            .iter()
-            .map(|&i| p.x[i][2])
-            .fold(self.surface_z, f64::max)
-            + 2.0 * lmax;
+        let zmax = pos.iter().map(|x| x[2]).fold(self.surface_z, f64::max) + 2.0 * lmax;
         use rayon::prelude::*;
         let z: Vec<f64> = (0..nx * ny)
             .into_par_iter()
@@ -255,8 +289,8 @@ impl ScratchRun {
                 let phi = |z: f64| -> f64 {
                     let mut s = 0.0;
                     for &k in near {
-                        let i = sel[k as usize];
-                        let d = [p.x[i][0] - qx, p.x[i][1] - qy, p.x[i][2] - z];
+                        let x = &pos[k as usize];
+                        let d = [x[0] - qx, x[1] - qy, x[2] - z];
                         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / ell[k as usize];
                         s += vol[k as usize] * cubic_spline(r) / ell[k as usize].powi(3);
                     }

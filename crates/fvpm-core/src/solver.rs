@@ -10,12 +10,10 @@
 //! f_ij^diss = ½|β_ij| [Z_p (Δv·n)n + Z_s (Δv − (Δv·n)n)],  n = β_ij/|β_ij|                   (S5)
 //! ```
 //!
-//! * S2 is the renormalised gradient: exact for linear velocity fields on every interior
-//!   particle (no exposed area) whose M_i is well conditioned. Free-surface particles and
-//!   badly conditioned ones use the Green–Gauss form G_i/V_i (C_i = I): on a free surface
-//!   the one-sided renormalisation doubles C_i, which stiffens the particle and halves the
-//!   stable time step (measured), while Green–Gauss is the cell-centred finite-volume
-//!   treatment of a traction-free face.
+//! * S2 is the renormalised gradient: exact for linear velocity fields on every particle
+//!   whose M_i is well conditioned (C_i is blended toward I where its row-sum norm exceeds
+//!   `max_correction`, on strongly one-sided stencils). On a free surface the one-sided
+//!   renormalisation roughly doubles C_i in the normal direction.
 //! * S1 is the force that is work-conjugate to S2: Σ_i v_i·f_i = −Σ_i V_i σ_i : L_i exactly,
 //!   so the semi-discrete scheme conserves energy (the central flux σ̄·β with a corrected
 //!   gradient does not: it gained 7.6 % energy in 10 periods of a vibrating bar). Where
@@ -24,6 +22,19 @@
 //!   force inside and −σ·B_i at free surfaces. The antisymmetry β_ji = −β_ij makes Σ m v
 //!   conserved to round-off. With `corrected_gradient = false`, C_i = I everywhere and
 //!   L_i = G_i/V_i, which is energy-conjugate too.
+//!   The price of S1 with C_i ≠ I at a surface: a uniform stress gives no net force only
+//!   where C is uniform. On a *loaded* surface (σ·n ≠ 0: a platen, a held layer) the
+//!   neighbours of a particle with C_i ≈ 2 receive ½σ(C_i − I)·β, about σ/(ρΔx) in
+//!   acceleration (`benches/examples/patch.rs`), and the boundary layer ends up at about
+//!   half the interior stress. Traction-free surfaces (σ·n = 0) are not affected. Platens
+//!   and symmetry planes are therefore modelled by mirror images (S6), which make the
+//!   particles next to them interior.
+//! * S6, symmetry planes: ghost images of the particles within reach of each plane, with
+//!   reflected position, velocity (about the plane's speed), stress and correction. The
+//!   real particles then have the neighbourhood of the mirror-symmetric body, so a half
+//!   model reproduces the full one (to round-off in `tests/solver.rs`). A moving plane is a
+//!   frictionless platen; its power Σ_{i,g} (τ_i β_ig)·U_g (U_g the velocities of the
+//!   planes image g is reflected across) enters the external work.
 //! * S5 is an acoustic-Riemann (Rusanov-type) traction with impedances Z = α ρ̄ c, applied
 //!   to the velocity jump Δv left after a linear (MUSCL) reconstruction from both sides,
 //!   limited so that it never adds energy. It removes the zero-energy (checkerboard) modes
@@ -224,6 +235,89 @@ impl VelocityBc {
     }
 }
 
+/// A symmetry plane normal to a coordinate axis (S6): the body is one half of a body that is
+/// mirror-symmetric about the plane, or equivalently it presses against a frictionless,
+/// impermeable rigid wall. The solver adds ghost images of the particles within reach of
+/// the plane (x_a → 2p − x_a, v_a → 2u − v_a, σ and C reflected), so the particles next to
+/// the plane see the same neighbourhood as in the full body: their volumes, Γ and B, the
+/// fluxes and the gradients are those of the mirror-symmetric body. A moving plane (speed u
+/// along its normal) is a frictionless platen; its work enters the external work.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SymmetryPlane {
+    /// The normal's axis: 0, 1, 2 for x, y, z.
+    pub axis: usize,
+    /// Position of the plane along the axis (m).
+    pub position: f64,
+    /// `true` if the body lies at coordinates above `position`.
+    pub body_above: bool,
+    /// Speed of the plane along +axis (m/s); the caller may change it between steps.
+    #[serde(default)]
+    pub velocity: f64,
+}
+
+impl SymmetryPlane {
+    /// Signed distance of a point from the plane (m), positive on the body's side.
+    pub fn distance(&self, x: &[f64; 3]) -> f64 {
+        let d = x[self.axis] - self.position;
+        if self.body_above {
+            d
+        } else {
+            -d
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.axis > 2 {
+            return Err(format!("axis {} is not 0, 1 or 2", self.axis));
+        }
+        if !self.position.is_finite() || !self.velocity.is_finite() {
+            return Err("position and velocity must be finite".into());
+        }
+        Ok(())
+    }
+}
+
+/// No reflection across this axis (in [`Ghosts::plane`]).
+const NO_PLANE: u8 = u8::MAX;
+
+/// Ghost images of the particles near the symmetry planes, and the extended arrays
+/// (real particles first, then ghosts) that the geometry and the neighbour loops read.
+#[derive(Debug, Clone, Default)]
+struct Ghosts {
+    /// Source particle of each ghost.
+    src: Vec<u32>,
+    /// Per ghost and axis: the plane it is reflected across, or `NO_PLANE`.
+    plane: Vec<[u8; 3]>,
+    x: Vec<[f64; 3]>,
+    v: Vec<[f64; 3]>,
+    h: Vec<f64>,
+    active: Vec<bool>,
+}
+
+impl Ghosts {
+    /// Index of the real particle that extended index j stands for.
+    #[inline]
+    fn source(&self, j: usize, n: usize) -> usize {
+        if j < n {
+            j
+        } else {
+            self.src[j - n] as usize
+        }
+    }
+
+    /// R A R for the reflection of extended index j (R = diag(±1)).
+    #[inline]
+    fn reflect(&self, j: usize, n: usize, a: &Mat3) -> Mat3 {
+        if j < n {
+            return *a;
+        }
+        let pl = &self.plane[j - n];
+        let sg: [f64; 3] = std::array::from_fn(|k| if pl[k] == NO_PLANE { 1.0 } else { -1.0 });
+        std::array::from_fn(|r| std::array::from_fn(|c| sg[r] * sg[c] * a[r][c]))
+    }
+}
+
 /// Particle state as a structure of arrays (SI units). Deleted particles keep their slot
 /// with `active = false`.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -284,6 +378,9 @@ pub struct Setup {
     /// Velocity boundary conditions named by `Kind::Prescribed`.
     pub groups: Vec<VelocityBc>,
     pub tools: Vec<Tool>,
+    /// Symmetry planes (mirror images, S6); every particle must lie strictly on the body's
+    /// side of each.
+    pub planes: Vec<SymmetryPlane>,
     pub options: SolverOptions,
 }
 
@@ -378,6 +475,13 @@ pub enum SolverError {
     EnergyDrift { step: u64, error: f64, limit: f64 },
     #[error("numerical instability at step {step}: particle {particle} (id {id}) overlaps no other box any more (a hole)")]
     Isolated { step: u64, particle: usize, id: u64 },
+    #[error("numerical instability at step {step}: particle {particle} (id {id}) crossed symmetry plane {plane}")]
+    CrossedPlane {
+        step: u64,
+        particle: usize,
+        id: u64,
+        plane: usize,
+    },
 }
 
 /// The solver: particle state, materials, tools, geometry buffers and books.
@@ -387,6 +491,8 @@ pub struct Simulation {
     pub materials: Vec<Material>,
     pub groups: Vec<VelocityBc>,
     pub tools: Vec<Tool>,
+    /// Symmetry planes (S6); their `velocity` may be changed between steps.
+    pub planes: Vec<SymmetryPlane>,
     pub options: SolverOptions,
     /// Simulated time (s).
     pub time: f64,
@@ -418,6 +524,7 @@ pub struct Simulation {
     /// Geometry/neighbour rebuild counters (for reports).
     pub neighbour_builds: u64,
     had_neighbours: Vec<bool>,
+    ghosts: Ghosts,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -602,6 +709,7 @@ impl Simulation {
             materials: setup.materials,
             groups: setup.groups,
             tools: setup.tools,
+            planes: setup.planes,
             options: setup.options,
             time: 0.0,
             step: 0,
@@ -627,9 +735,20 @@ impl Simulation {
             consts,
             neighbour_builds: 0,
             had_neighbours: Vec::new(),
+            ghosts: Ghosts::default(),
         };
         for t in &sim.tools {
             t.validate().map_err(SolverError::BadSetup)?;
+        }
+        for (k, pl) in sim.planes.iter().enumerate() {
+            pl.validate()
+                .map_err(|why| SolverError::BadSetup(format!("symmetry plane {k}: {why}")))?;
+            if let Some(i) = (0..n).find(|&i| pl.distance(&sim.particles.x[i]) <= 0.0) {
+                return Err(SolverError::BadSetup(format!(
+                    "particle {i} at {:?} lies on or behind symmetry plane {k} (the body must be strictly on its side)",
+                    sim.particles.x[i]
+                )));
+            }
         }
         sim.tool_forces = vec![[0.0; 3]; sim.tools.len()];
         sim.update_geometry(true);
@@ -655,12 +774,14 @@ impl Simulation {
         Ok(sim)
     }
 
-    /// The neighbour list of the current geometry.
+    /// The neighbour list of the current geometry. With symmetry planes it also holds the
+    /// ghost images (indices ≥ `particles.len()`).
     pub fn neighbours(&self) -> &Neighbours {
         &self.nb
     }
 
-    /// The exact geometry (V, Γ, B) of the current configuration.
+    /// The exact geometry (V, Γ, B) of the current configuration; entries beyond
+    /// `particles.len()` belong to ghost images (symmetry planes).
     pub fn geometry(&self) -> &Geometry {
         &self.geo
     }
@@ -761,22 +882,114 @@ impl Simulation {
             .collect()
     }
 
-    fn update_geometry(&mut self, force_rebuild: bool) {
+    /// Ghost images (S6) of the active particles within reach of the symmetry planes:
+    /// per particle, the nearest plane of each axis within 4 h_max + 2 skin, and every
+    /// combination of those (edges and corners get their double and triple images).
+    /// The reach: an image k' overlaps a real box when d_k < h_i + h_k ≤ 2 h_max, and the
+    /// geometry row of such an image (its Γ_k'i, hence β_ik') needs σ on its faces, i.e.
+    /// every image overlapping it, out to d < 4 h_max; with less the real–image fluxes are
+    /// not the mirror of each other and the energy books drift (measured).
+    fn make_ghosts(&mut self) {
         let p = &self.particles;
-        self.boxes.update(&p.x, &p.h);
-        let rebuild = force_rebuild || self.x_build.len() != p.len() || {
+        let g = &mut self.ghosts;
+        g.src.clear();
+        g.plane.clear();
+        if self.planes.is_empty() {
+            return;
+        }
+        let hmax = p.h.iter().cloned().fold(0.0, f64::max);
+        let reach = 4.0 * hmax + 2.0 * self.skin;
+        for i in 0..p.len() {
+            if !p.active[i] {
+                continue;
+            }
+            let mut near = [NO_PLANE; 3];
+            let mut best = [reach; 3];
+            for (k, pl) in self.planes.iter().enumerate() {
+                let d = pl.distance(&p.x[i]);
+                if d < best[pl.axis] {
+                    best[pl.axis] = d;
+                    near[pl.axis] = k as u8;
+                }
+            }
+            for mask in 1u8..8 {
+                let pick: [u8; 3] = std::array::from_fn(|a| {
+                    if mask & (1 << a) != 0 {
+                        near[a]
+                    } else {
+                        NO_PLANE
+                    }
+                });
+                let complete = (0..3).all(|a| mask & (1 << a) == 0 || near[a] != NO_PLANE);
+                if complete {
+                    g.src.push(i as u32);
+                    g.plane.push(pick);
+                }
+            }
+        }
+    }
+
+    /// Copy the real particles into the extended arrays and place their ghosts.
+    fn sync_ghosts(&mut self) {
+        let p = &self.particles;
+        let n = p.len();
+        let g = &mut self.ghosts;
+        let m = n + g.src.len();
+        g.x.resize(m, [0.0; 3]);
+        g.v.resize(m, [0.0; 3]);
+        g.h.resize(m, 0.0);
+        g.active.resize(m, false);
+        g.x[..n].copy_from_slice(&p.x);
+        g.v[..n].copy_from_slice(&p.v);
+        g.h[..n].copy_from_slice(&p.h);
+        g.active[..n].copy_from_slice(&p.active);
+        let planes = &self.planes;
+        let (src, plane) = (&g.src, &g.plane);
+        g.x[n..]
+            .par_iter_mut()
+            .zip(g.v[n..].par_iter_mut())
+            .zip(g.h[n..].par_iter_mut().zip(g.active[n..].par_iter_mut()))
+            .enumerate()
+            .for_each(|(k, ((x, v), (h, act)))| {
+                let s = src[k] as usize;
+                *x = p.x[s];
+                *v = p.v[s];
+                *h = p.h[s];
+                *act = p.active[s];
+                for a in 0..3 {
+                    if plane[k][a] != NO_PLANE {
+                        let pl = &planes[plane[k][a] as usize];
+                        x[a] = 2.0 * pl.position - x[a];
+                        v[a] = 2.0 * pl.velocity - v[a];
+                    }
+                }
+            });
+    }
+
+    fn update_geometry(&mut self, force_rebuild: bool) {
+        self.sync_ghosts();
+        let rebuild = force_rebuild || self.x_build.len() != self.ghosts.x.len() || {
             let lim = 0.5 * self.skin;
-            p.x.par_iter()
+            let g = &self.ghosts;
+            g.x.par_iter()
                 .zip(&self.x_build)
-                .zip(&p.active)
+                .zip(&g.active)
                 .any(|((x, xb), &act)| act && (0..3).any(|a| (x[a] - xb[a]).abs() > lim))
         };
         if rebuild {
-            self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &p.active, self.skin);
-            self.x_build.clone_from(&p.x);
+            self.make_ghosts();
+            self.sync_ghosts();
+            let g = &self.ghosts;
+            self.boxes.update(&g.x, &g.h);
+            self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
+            self.x_build.clone_from(&g.x);
             self.neighbour_builds += 1;
+        } else {
+            self.boxes.update(&self.ghosts.x, &self.ghosts.h);
         }
-        geometry::compute_into(&mut self.geo, &self.boxes, &p.x, &p.active, &self.nb);
+        let p = &self.particles;
+        let g = &self.ghosts;
+        geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
         let (nb, geo) = (&self.nb, &self.geo);
         self.beta.resize(nb.index.len(), [0.0; 3]);
         self.beta
@@ -806,6 +1019,7 @@ impl Simulation {
         let beta = &self.beta;
         let corrected = self.options.corrected_gradient;
         let max_corr = self.options.max_correction;
+        let (xe, ve, ae) = (&self.ghosts.x, &self.ghosts.v, &self.ghosts.active);
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -820,13 +1034,13 @@ impl Simulation {
                 let mut m = [[0.0; 3]; 3];
                 for e in nb.row(i) {
                     let j = nb.index[e] as usize;
-                    if !p.active[j] {
+                    if !ae[j] {
                         continue;
                     }
                     let b = beta[e];
                     for a in 0..3 {
-                        let dv = 0.5 * (p.v[j][a] - p.v[i][a]);
-                        let dx = 0.5 * (p.x[j][a] - p.x[i][a]);
+                        let dv = 0.5 * (ve[j][a] - p.v[i][a]);
+                        let dx = 0.5 * (xe[j][a] - p.x[i][a]);
                         for c in 0..3 {
                             g[a][c] += dv * b[c];
                             m[a][c] += dx * b[c];
@@ -902,8 +1116,11 @@ impl Simulation {
         let consts = &self.consts;
         let corr = &self.correction;
         let n = p.len();
-        // τ_i = σ_i C_i (S1)
-        let tau: Vec<Mat3> = (0..n)
+        let gh = &self.ghosts;
+        let (xe, ve, ae) = (&gh.x, &gh.v, &gh.active);
+        let planes = &self.planes;
+        // τ_i = σ_i C_i (S1); a ghost carries R τ R of its source (S6)
+        let mut tau: Vec<Mat3> = (0..n)
             .into_par_iter()
             .map(|i| {
                 let s = p.stress(i);
@@ -916,9 +1133,14 @@ impl Simulation {
                 })
             })
             .collect();
+        let ghost_tau: Vec<Mat3> = (n..xe.len())
+            .into_par_iter()
+            .map(|j| gh.reflect(j, n, &tau[gh.source(j, n)]))
+            .collect();
+        tau.extend(ghost_tau);
         let tau = &tau;
-        // per particle: (internal+diss force, dissipative force)
-        let mut fint: Vec<([f64; 3], [f64; 3])> = vec![([0.0; 3], [0.0; 3]); n];
+        // per particle: (internal+diss force, dissipative force, power of moving planes)
+        let mut fint: Vec<([f64; 3], [f64; 3], f64)> = vec![([0.0; 3], [0.0; 3], 0.0); n];
         fint.par_iter_mut().enumerate().for_each(|(i, out)| {
             if !p.active[i] {
                 return;
@@ -927,11 +1149,13 @@ impl Simulation {
             let ci = &consts[p.material[i] as usize];
             let mut f = [0.0; 3];
             let mut fd = [0.0; 3];
+            let mut plane_power = 0.0;
             for e in nb.row(i) {
                 let j = nb.index[e] as usize;
-                if !p.active[j] {
+                if !ae[j] {
                     continue;
                 }
+                let sj = gh.source(j, n);
                 let b = beta[e];
                 let bn = dot(b, b).sqrt();
                 if bn == 0.0 {
@@ -943,18 +1167,18 @@ impl Simulation {
                 let t = mat_vec(&tbar, b);
                 // velocity jump at the interface (S5)
                 let mut dv = [
-                    p.v[j][0] - p.v[i][0],
-                    p.v[j][1] - p.v[i][1],
-                    p.v[j][2] - p.v[i][2],
+                    ve[j][0] - p.v[i][0],
+                    ve[j][1] - p.v[i][1],
+                    ve[j][2] - p.v[i][2],
                 ];
                 if opts.muscl {
                     let dx = [
-                        p.x[j][0] - p.x[i][0],
-                        p.x[j][1] - p.x[i][1],
-                        p.x[j][2] - p.x[i][2],
+                        xe[j][0] - p.x[i][0],
+                        xe[j][1] - p.x[i][1],
+                        xe[j][2] - p.x[i][2],
                     ];
                     let ri = mat_vec(&l[i], dx);
-                    let rj = mat_vec(&l[j], dx);
+                    let rj = mat_vec(&gh.reflect(j, n, &l[sj]), dx);
                     let rec = [
                         dv[0] - 0.5 * (ri[0] + rj[0]),
                         dv[1] - 0.5 * (ri[1] + rj[1]),
@@ -980,8 +1204,8 @@ impl Simulation {
                     };
                     dv = [phi * dv[0], phi * dv[1], phi * dv[2]];
                 }
-                let cj = &consts[p.material[j] as usize];
-                let rbar = 0.5 * (p.rho[i] + p.rho[j]);
+                let cj = &consts[p.material[sj] as usize];
+                let rbar = 0.5 * (p.rho[i] + p.rho[sj]);
                 let zp = opts.alpha_p * rbar * 0.5 * (ci.cp + cj.cp);
                 let zs = opts.alpha_s * rbar * 0.5 * (ci.cs + cj.cs);
                 let nh = [b[0] / bn, b[1] / bn, b[2] / bn];
@@ -991,8 +1215,19 @@ impl Simulation {
                     f[a] += t[a] + d;
                     fd[a] += d;
                 }
+                // work of a moving plane (S6): with v_g = R v_k + 2U_g for the image g of
+                // k, the stress power of the real half is −Σ_i V_i σ_i:L_i + Σ_{i,g} (τ_i β_ig)·U_g,
+                // U_g = Σ over the reflected axes of the planes' velocities
+                if j >= n {
+                    let tib = mat_vec(ti, b);
+                    for (a, &k) in gh.plane[j - n].iter().enumerate() {
+                        if k != NO_PLANE {
+                            plane_power += tib[a] * planes[k as usize].velocity;
+                        }
+                    }
+                }
             }
-            *out = (f, fd);
+            *out = (f, fd, plane_power);
         });
         // contact with the rigid tools
         let tool_forces = contact::tool_forces(
@@ -1014,6 +1249,7 @@ impl Simulation {
         self.tool_forces = tool_forces;
         let cf = &self.contact_force;
         let diss = det_sum(n, |i| dot(fint[i].1, p.v[i]));
+        let plane_power = det_sum(n, |i| fint[i].2);
         let groups = &self.groups;
         let presc = det_sum(n, |i| {
             if let (true, Kind::Prescribed(k)) = (p.active[i], p.kind[i]) {
@@ -1037,7 +1273,7 @@ impl Simulation {
                 ]
             })
             .collect();
-        (total, diss, presc)
+        (total, diss, presc + plane_power)
     }
 
     fn set_accelerations(&mut self, f: &[[f64; 3]]) {
@@ -1176,6 +1412,7 @@ impl Simulation {
             self.dt,
             self.tools.clone(),
             self.step,
+            self.planes.clone(),
         );
         match self.try_step() {
             Ok(()) => Ok(()),
@@ -1189,6 +1426,7 @@ impl Simulation {
                     self.dt,
                     self.tools,
                     self.step,
+                    self.planes,
                 ) = backup;
                 self.update_geometry(true);
                 Err(e)
@@ -1217,8 +1455,13 @@ impl Simulation {
         for t in self.tools.iter_mut() {
             t.advance(self.time, dt);
         }
+        for pl in self.planes.iter_mut() {
+            pl.position += dt * pl.velocity;
+        }
         if step % u64::from(self.options.geometry_interval) == 0 {
             self.update_geometry(false);
+        } else {
+            self.sync_ghosts();
         }
         // strain rates at v^{n+1/2}, stress update
         self.compute_velocity_gradient();
@@ -1331,6 +1574,19 @@ impl Simulation {
                 particle: i,
                 id: p.id[i],
             });
+        }
+        for (k, pl) in self.planes.iter().enumerate() {
+            let crossed = (0..p.len())
+                .into_par_iter()
+                .find_first(|&i| p.active[i] && pl.distance(&p.x[i]) <= 0.0);
+            if let Some(i) = crossed {
+                return Err(SolverError::CrossedPlane {
+                    step,
+                    particle: i,
+                    id: p.id[i],
+                    plane: k,
+                });
+            }
         }
         let lim = self.options.energy_error_limit;
         // the books need a few steps to mean anything when everything starts at rest

@@ -160,7 +160,8 @@ impl From<BindingError> for PyErr {
                         SolverError::NonFinite { .. }
                         | SolverError::TooFast { .. }
                         | SolverError::EnergyDrift { .. }
-                        | SolverError::Isolated { .. } => FvpmInstabilityError::new_err(msg),
+                        | SolverError::Isolated { .. }
+                        | SolverError::CrossedPlane { .. } => FvpmInstabilityError::new_err(msg),
                         SolverError::BadOption { .. }
                         | SolverError::BadSetup(_)
                         | SolverError::Material { .. }
