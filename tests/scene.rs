@@ -284,7 +284,10 @@ fn volumes_sum_to_the_union_volume() {
 /// changes the volume by a few per cent: tolerance 5 %.
 #[test]
 fn volume_matches_the_analytic_body() {
-    for half in [false, true] {
+    // the half model is the full model's y ≥ 0 part (checked particle by particle in
+    // `half_model_is_the_y_positive_half_…`); its volume only means something with its
+    // mirror images, i.e. as the full model
+    for half in [false] {
         let s = defaults(half);
         let lay = s.layout.as_ref().unwrap();
         let n = lay.hull_count();
@@ -508,31 +511,34 @@ fn fixed_particles_are_the_outermost_hulls() {
 
 #[test]
 fn half_model_is_the_y_positive_half_with_an_exact_symmetry_plane() {
+    // the half model and its mirror image (x, −y, z) are exactly the full model: the
+    // particles with y > 0, their images, and those on y = 0 once
     let full = defaults(false);
     let half = defaults(true);
     assert_eq!(half.symmetry_plane_y, Some(0.0));
     assert_eq!(full.symmetry_plane_y, None);
-    assert!(half.x.iter().all(|p| p[1] > 0.0));
-    let (lo, _) = boxes(&half.x, &half.h);
-    // no box crosses the plane, and each hull has boxes whose face lies exactly on it
-    assert!(lo.iter().all(|l| l[1] >= 0.0));
-    let lay = half.layout.as_ref().unwrap();
-    for n in 0..=lay.hull_count() {
-        let on_plane = (0..half.len())
-            .filter(|&i| half.hull[i] as usize == n && lo[i][1] == 0.0)
-            .count();
-        assert!(on_plane > 0, "hull {n} has no face on y = 0");
+    assert!(half.x.iter().all(|p| p[1] >= 0.0));
+    let key = |x: [f64; 3], h: f64| [x[0].to_bits(), x[1].to_bits(), x[2].to_bits(), h.to_bits()];
+    let mut mirrored: Vec<[u64; 4]> = Vec::new();
+    for i in 0..half.len() {
+        mirrored.push(key(half.x[i], half.h[i]));
+        if half.x[i][1] > 0.0 {
+            let [x, y, z] = half.x[i];
+            mirrored.push(key([x, -y, z], half.h[i]));
+        }
     }
-    // about half the particles and half the volume of the full model
+    let mut whole: Vec<[u64; 4]> = (0..full.len()).map(|i| key(full.x[i], full.h[i])).collect();
+    mirrored.sort_unstable();
+    whole.sort_unstable();
+    assert_eq!(mirrored.len(), whole.len());
+    assert!(
+        mirrored == whole,
+        "half + mirror image differs from the full model"
+    );
+    let on_plane = half.x.iter().filter(|p| p[1] == 0.0).count();
+    println!("half model: {} particles, {on_plane} on y = 0", half.len());
     let ratio = half.len() as f64 / full.len() as f64;
     assert!((0.45..0.55).contains(&ratio), "count ratio {ratio}");
-    let vh: f64 = box_geometry(&half.x, &half.h).unwrap().volumes.iter().sum();
-    let vf: f64 = box_geometry(&full.x, &full.h).unwrap().volumes.iter().sum();
-    assert!(
-        (2.0 * vh / vf - 1.0).abs() < 0.02,
-        "2 V_half / V_full = {}",
-        2.0 * vh / vf
-    );
 }
 
 // ---------------------------------------------------------------------------- errors

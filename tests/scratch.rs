@@ -12,6 +12,11 @@ fn case_text() -> String {
 /// The seed case at 1/8 of an indenter diameter per particle on a smaller specimen:
 /// descent to `depth`, then a slide of 2.5 R.
 fn coarse(depth: f64) -> ScratchRun {
+    coarse_model(depth, false)
+}
+
+/// [`coarse`], as the full model or as the half model (y ≥ 0 with a symmetry plane).
+fn coarse_model(depth: f64, half: bool) -> ScratchRun {
     let overrides: Vec<String> = [
         "specimen.finest_spacing=40e-6".to_string(),
         "specimen.refined_radius=200e-6".to_string(),
@@ -20,6 +25,7 @@ fn coarse(depth: f64) -> ScratchRun {
         "indenter.start_x=0.15e-3".to_string(),
         "indenter.slide_distance=0.5e-3".to_string(),
         format!("indenter.depth={depth:e}"),
+        format!("specimen.half={half}"),
     ]
     .to_vec();
     let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
@@ -27,7 +33,7 @@ fn coarse(depth: f64) -> ScratchRun {
 }
 
 #[test]
-fn coarse_scratch_loads_symmetry_and_contact() {
+fn coarse_scratch_loads_symmetry_contact_and_half_model() {
     let mut run = coarse(20e-6);
     while !run.finished() {
         run.step().unwrap();
@@ -92,6 +98,41 @@ fn coarse_scratch_loads_symmetry_and_contact() {
     assert!(
         s.groove_depth_m > 20e-6 / 3.0,
         "groove depth {}",
+        s.groove_depth_m
+    );
+    // the half model with its symmetry plane (solver S6) gives the same loads (within 2 %,
+    // issue "speed against accuracy") and groove (depth within 5 %)
+    let mut half = coarse_model(20e-6, true);
+    while !half.finished() {
+        half.step().unwrap();
+    }
+    let htopo = half.topography();
+    let hgroove = Topography::groove(&htopo.profile_at(xmid), half.initial_level);
+    let hs = fvpm_core::io::summary(&half, hgroove, 0.0, 1, None);
+    println!(
+        "half model: {} particles, L = {:.2} N, F = {:.2} N, groove depth {:.1} µm (full: {}, {:.2}, {:.2}, {:.1})",
+        hs.particles,
+        hs.normal_load_mean_N,
+        hs.tangential_force_mean_N,
+        1e6 * hs.groove_depth_m,
+        s.particles,
+        s.normal_load_mean_N,
+        s.tangential_force_mean_N,
+        1e6 * s.groove_depth_m
+    );
+    for (what, a, b) in [
+        ("L", hs.normal_load_mean_N, s.normal_load_mean_N),
+        ("F", hs.tangential_force_mean_N, s.tangential_force_mean_N),
+    ] {
+        assert!(
+            (a / b - 1.0).abs() <= 0.02,
+            "half model {what} = {a} vs full {b}"
+        );
+    }
+    assert!(
+        (hs.groove_depth_m / s.groove_depth_m - 1.0).abs() <= 0.05,
+        "half model groove depth {} vs full {}",
+        hs.groove_depth_m,
         s.groove_depth_m
     );
     // 3: no particle centre ever ends inside the indenter by more than 1/2 of its box width

@@ -70,21 +70,17 @@
 //!
 //! # The half model (`half = true`)
 //!
-//! Only y ≥ 0 is built and the plane y = 0 is an exact symmetry plane: the lattice in y is
-//! y = h₀ + jΔx₀ (j ≥ 0) and every hull arc or cap ring ends with a particle at y = h_n, so
-//! the boxes next to the plane have their low y face exactly on y = 0 (lo_y = 0.0 in floating
-//! point) and no box crosses it ([`Specimen::symmetry_plane_y`] = `Some(0.0)`). The face
-//! pieces on y = 0 then come out of the geometry as free surface (B_i with a −y component).
-//! The solver must treat the plane as a mirror instead: either add ghost images
-//! (x, −y, z) of the particles within reach of the plane (same h, v_y negated, σ_xy and
-//! σ_yz negated, everything else copied), whose boxes touch the real ones face to face on
-//! y = 0 (the plane rule of theory §2.4 handles that exactly, and touching boxes are
-//! neighbours), or apply the symmetry condition on those face pieces directly (no normal
-//! velocity through the plane, zero shear traction: the pieces carry the normal stress
-//! σ_yy only). Loads on the indenter are twice those of the half model;
-//! the indenter's centre stays in the plane y = 0. The half model is not the y ≥ 0 half of
-//! the full model: the full model has the centre line between lattice planes (no face on
-//! y = 0), the half model has it on a plane of box faces.
+//! The y ≥ 0 part of the full model: the particles with y > 0 and those exactly on the
+//! plane y = 0 (hull arcs end there in the full model), with [`Specimen::symmetry_plane_y`]
+//! = `Some(0.0)`. The solver mirrors it about y = 0 (ghost images, solver S6), so the real
+//! particles see exactly the full model's neighbourhood: boxes overlap across the plane as
+//! in the full model, and a particle on the plane coincides with its own image, which
+//! takes half its volume (and so half its mass, as in the full model split in two). Loads
+//! on the indenter are twice those of the half; the indenter's centre stays on y = 0.
+//!
+//! (An earlier layout put box faces on the plane, so that the boxes next to it touched
+//! their images face to face; any motion away from the plane then opened a gap there, and
+//! a coarse scratch gave F 14 % below the full model's. The subset has no such gap.)
 //!
 //! # Validation primitives
 //!
@@ -159,9 +155,9 @@ pub struct Specimen {
     /// specimen it is h₀ − Δx₀/2 above the nominal surface z = 0; indentation depths are
     /// measured from it.
     pub surface_z: f64,
-    /// `Some(y0)` if the specimen is one half of a body symmetric about the plane y = y0:
-    /// no box crosses the plane and the boxes next to it have their low y face exactly on
-    /// it. The solver must mirror (module documentation, "The half model").
+    /// `Some(y0)` if the specimen is one half of a body symmetric about the plane y = y0
+    /// (every centre at y ≥ y0); the solver must mirror it (module documentation, "The
+    /// half model").
     pub symmetry_plane_y: Option<f64>,
     /// The hull layout of a scratch specimen; `None` for the primitives.
     pub layout: Option<ScratchLayout>,
@@ -975,6 +971,36 @@ fn estimate_count(p: &ScratchSpecimenParams, n: usize, g: f64) -> f64 {
 /// `total_radius`, or if `fixed_hulls` leaves no free hull;
 /// [`SceneError::TooManyParticles`] if the count would exceed [`MAX_SPECIMEN_PARTICLES`].
 pub fn scratch_specimen(p: &ScratchSpecimenParams) -> Result<Specimen, SceneError> {
+    if p.half {
+        let full = build_scratch_specimen(&ScratchSpecimenParams {
+            half: false,
+            ..p.clone()
+        })?;
+        return Ok(full.y_positive_half());
+    }
+    build_scratch_specimen(p)
+}
+
+impl Specimen {
+    /// The particles with y ≥ 0 of a specimen symmetric about y = 0, as a half model.
+    fn y_positive_half(self) -> Specimen {
+        let keep: Vec<usize> = (0..self.x.len()).filter(|&i| self.x[i][1] >= 0.0).collect();
+        let pick = |v: &Vec<_>| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        Specimen {
+            x: keep.iter().map(|&i| self.x[i]).collect(),
+            h: pick(&self.h),
+            fixed: keep.iter().map(|&i| self.fixed[i]).collect(),
+            hull: keep.iter().map(|&i| self.hull[i]).collect(),
+            spacing: pick(&self.spacing),
+            surface_z: self.surface_z,
+            symmetry_plane_y: Some(0.0),
+            layout: self.layout.map(|l| ScratchLayout { half: true, ..l }),
+        }
+    }
+}
+
+/// The full scratch specimen (see [`scratch_specimen`]).
+fn build_scratch_specimen(p: &ScratchSpecimenParams) -> Result<Specimen, SceneError> {
     p.validate()?;
     let dx0 = p.finest_spacing;
     let k = p.h_over_dx;

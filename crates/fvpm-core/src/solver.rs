@@ -378,8 +378,8 @@ pub struct Setup {
     /// Velocity boundary conditions named by `Kind::Prescribed`.
     pub groups: Vec<VelocityBc>,
     pub tools: Vec<Tool>,
-    /// Symmetry planes (mirror images, S6); every particle must lie strictly on the body's
-    /// side of each.
+    /// Symmetry planes (mirror images, S6); every particle must lie on the body's side of
+    /// each (or on the plane: it then shares its box with its image).
     pub planes: Vec<SymmetryPlane>,
     pub options: SolverOptions,
 }
@@ -743,9 +743,9 @@ impl Simulation {
         for (k, pl) in sim.planes.iter().enumerate() {
             pl.validate()
                 .map_err(|why| SolverError::BadSetup(format!("symmetry plane {k}: {why}")))?;
-            if let Some(i) = (0..n).find(|&i| pl.distance(&sim.particles.x[i]) <= 0.0) {
+            if let Some(i) = (0..n).find(|&i| pl.distance(&sim.particles.x[i]) < 0.0) {
                 return Err(SolverError::BadSetup(format!(
-                    "particle {i} at {:?} lies on or behind symmetry plane {k} (the body must be strictly on its side)",
+                    "particle {i} at {:?} lies behind symmetry plane {k} (the body must be on its side; a particle on the plane is shared with its image)",
                     sim.particles.x[i]
                 )));
             }
@@ -1578,7 +1578,7 @@ impl Simulation {
         for (k, pl) in self.planes.iter().enumerate() {
             let crossed = (0..p.len())
                 .into_par_iter()
-                .find_first(|&i| p.active[i] && pl.distance(&p.x[i]) <= 0.0);
+                .find_first(|&i| p.active[i] && pl.distance(&p.x[i]) < -1e-3 * p.h[i]);
             if let Some(i) = crossed {
                 return Err(SolverError::CrossedPlane {
                     step,
