@@ -39,12 +39,14 @@ MODEL = {
 
 
 def run_depth(fvpm: Path, depth_um: float, spacing: float, slide: float, out: Path,
-              threads: int | None) -> dict:
+              threads: int | None, extra: list[str]) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     cmd = [str(fvpm), str(ROOT / "cases" / "scratch.toml"), "--quiet", "--out", str(out),
            "--set", f"indenter.depth={depth_um * 1e-6:g}",
            "--set", f"specimen.finest_spacing={spacing:g}",
            "--set", f"indenter.slide_distance={slide:g}"]
+    for e in extra:
+        cmd += ["--set", e]
     if threads:
         cmd += ["--threads", str(threads)]
     print("running:", " ".join(cmd), flush=True)
@@ -68,6 +70,8 @@ def main() -> int:
     ap.add_argument("--slide", type=float, default=2e-3, help="sliding distance in m")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "sweep")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE",
+                    help="further case overrides, e.g. --set specimen.half=true (repeatable)")
     args = ap.parse_args()
 
     fvpm = ROOT / "target" / "release" / "fvpm"
@@ -77,7 +81,7 @@ def main() -> int:
     rows = []
     for d in args.depths:
         out = args.out / f"h{d:g}um"
-        s = run_depth(fvpm, d, args.spacing, args.slide, out, args.threads)
+        s = run_depth(fvpm, d, args.spacing, args.slide, out, args.threads, args.extra)
         rows.append((d, s, out))
 
     lines = [
@@ -86,7 +90,8 @@ def main() -> int:
         f"Finest spacing {args.spacing * 1e6:.2f} um, slide {args.slide * 1e3:.2f} mm, "
         "cases/scratch.toml otherwise. Command: "
         f"`python3 cases/sweep.py --spacing {args.spacing:g} --depths "
-        + " ".join(f"{d:g}" for d in args.depths) + f" --slide {args.slide:g}`.",
+        + " ".join(f"{d:g}" for d in args.depths) + f" --slide {args.slide:g}"
+        + "".join(f" --set {e}" for e in args.extra) + "`.",
         "Model: validation-data.md section 4.4 (fully plastic, a lower estimate).",
         "",
         "| h_s (um) | particles | wall (s) | L (N) | model L (N) | L/model | F (N) | model F (N) | F/model | peak L descent (N) | deleted | groove depth (um) | energy error |",

@@ -929,6 +929,36 @@ impl Simulation {
         }
     }
 
+    /// Keep only the images that matter (S6): those whose box (with the skin) overlaps a
+    /// real box, and those overlapping such an image, whose boxes enter σ on its faces and
+    /// so its Γ with the real particles. [`Self::make_ghosts`] takes the generous reach
+    /// 4 h_max, which on a graded specimen is set by the coarsest hull; this prunes it to
+    /// the two-hop neighbourhood with one extra neighbour search per rebuild.
+    fn prune_ghosts(&mut self) {
+        let n = self.particles.len();
+        let g = &self.ghosts;
+        self.boxes.update(&g.x, &g.h);
+        let nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
+        let m = g.src.len();
+        let hop1: Vec<bool> = (0..m)
+            .map(|k| nb.row(n + k).any(|e| (nb.index[e] as usize) < n))
+            .collect();
+        let keep: Vec<bool> = (0..m)
+            .map(|k| {
+                hop1[k]
+                    || nb.row(n + k).any(|e| {
+                        let j = nb.index[e] as usize;
+                        j >= n && hop1[j - n]
+                    })
+            })
+            .collect();
+        let g = &mut self.ghosts;
+        let kept: Vec<usize> = (0..m).filter(|&k| keep[k]).collect();
+        g.src = kept.iter().map(|&k| g.src[k]).collect();
+        g.plane = kept.iter().map(|&k| g.plane[k]).collect();
+        self.sync_ghosts();
+    }
+
     /// Copy the real particles into the extended arrays and place their ghosts.
     fn sync_ghosts(&mut self) {
         let p = &self.particles;
@@ -979,6 +1009,9 @@ impl Simulation {
         if rebuild {
             self.make_ghosts();
             self.sync_ghosts();
+            if !self.ghosts.src.is_empty() {
+                self.prune_ghosts();
+            }
             let g = &self.ghosts;
             self.boxes.update(&g.x, &g.h);
             self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);

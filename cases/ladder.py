@@ -1,0 +1,254 @@
+#!/usr/bin/env python3
+"""Speed against accuracy: resolution ladders and solver options, with error-vs-time charts.
+
+Runs the CLI (`target/release/fvpm`, built if missing) on cases/scratch.toml with
+`--set` overrides and writes
+
+* docs/ladder.md                      the table of every run (wall time, particle-steps/s,
+                                      result, error, Pareto flag) and the observed orders
+* docs/img/ladder_<study>.png         error against wall time per study, Pareto front marked
+
+Studies (each a list of runs):
+
+* hertz      elastic indentation, delta/R = 0.02, a/dx = 2.0, 2.8, 4.0, 5.7 (and 8.1 with
+             --fine); error = |F / F_Hertz - 1| against (4/3) E* R^1/2 delta^3/2
+* scratch20  scratch at h_s = 20 um, finest spacing D/5, D/7.5, D/10, D/15 (D/20 with
+             --fine), half model, 1 mm of slide; error = the larger of |L/L_ref - 1| and
+             |F/F_ref - 1| against the finest run of the ladder
+* scratch60  the same at h_s = 60 um
+* options    h_s = 60 um at D/10 (half model unless stated): geometry interval 1/4/8,
+             CFL 0.5/0.8/1.0, hull growth 1.35, full model; error against the finest
+             scratch60 run
+
+Usage:  python3 cases/ladder.py [--fine] [--only hertz scratch20 ...] [--force]
+Runs whose summary.json exists are reused unless --force. The machine is shared and noisy:
+compare the wall times of one invocation with each other, not across invocations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+D = 400e-6  # indenter diameter (m)
+R = 0.5 * D
+
+SCRATCH = [
+    "specimen.scratch_length=1.4e-3",
+    "indenter.start_x=0.1e-3",
+    "indenter.slide_distance=1e-3",
+]
+
+
+def hertz_runs(fine: bool) -> list[tuple[str, float, list[str]]]:
+    out = []
+    for dx in [14e-6, 10e-6, 7e-6, 5e-6] + ([3.5e-6] if fine else []):
+        out.append((f"dx {dx * 1e6:g} um", dx, [
+            f"specimen.finest_spacing={dx:g}",
+            f"specimen.refined_radius={12 * dx:g}",
+            "specimen.total_radius=600e-6",
+            "specimen.scratch_length=0",
+            "specimen.growth=1.25",
+            "indenter.start_x=0",
+            "indenter.slide_distance=0",
+            f"indenter.depth={0.02 * R:g}",
+            "indenter.descent_speed=5",
+            "material.strength.a=1e12",
+            "solver.damage_deletion=false",
+        ]))
+    return out
+
+
+def scratch_runs(depth_um: float, fine: bool) -> list[tuple[str, float, list[str]]]:
+    out = []
+    for div in [5, 7.5, 10, 15] + ([20] if fine else []):
+        dx = D / div
+        out.append((f"D/{div:g}", dx, SCRATCH + [
+            f"specimen.finest_spacing={dx:g}",
+            f"indenter.depth={depth_um * 1e-6:g}",
+            "specimen.half=true",
+        ]))
+    return out
+
+
+def option_runs() -> list[tuple[str, float, list[str]]]:
+    base = SCRATCH + [f"specimen.finest_spacing={D / 10:g}", "indenter.depth=60e-6"]
+    half = ["specimen.half=true"]
+    return [
+        ("half, geometry every step", D / 10, base + half + ["solver.geometry_interval=1"]),
+        ("half, geometry every 4 (default)", D / 10, base + half),
+        ("half, geometry every 8", D / 10, base + half + ["solver.geometry_interval=8"]),
+        ("half, CFL 0.5", D / 10, base + half + ["solver.cfl=0.5"]),
+        ("half, CFL 1.0", D / 10, base + half + ["solver.cfl=1.0"]),
+        ("half, growth 1.35", D / 10, base + half + ["specimen.growth=1.35"]),
+        ("full model", D / 10, base + ["specimen.half=false"]),
+    ]
+
+
+def run(fvpm: Path, out: Path, sets: list[str], force: bool) -> dict:
+    summary = out / "summary.json"
+    if summary.exists() and not force:
+        return json.loads(summary.read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    cmd = [str(fvpm), str(ROOT / "cases" / "scratch.toml"), "--quiet", "--out", str(out)]
+    for s in sets:
+        cmd += ["--set", s]
+    print("running:", " ".join(cmd), flush=True)
+    subprocess.run(cmd)
+    return json.loads(summary.read_text())
+
+
+def last_load(out: Path) -> float:
+    with open(out / "forces.csv") as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["normal_N"])
+
+
+def hertz_force(depth: float) -> float:
+    e, nu = 124e9, 0.34  # seed Table 1
+    estar = e / (1 - nu * nu)
+    return 4.0 / 3.0 * estar * math.sqrt(R) * depth ** 1.5
+
+
+def pareto(points: list[tuple[float, float]]) -> list[bool]:
+    """True where no other point is both faster and more accurate (or equal in one)."""
+    flags = []
+    for i, (t, e) in enumerate(points):
+        dominated = any((t2 <= t and e2 <= e) and (t2 < t or e2 < e)
+                        for j, (t2, e2) in enumerate(points) if j != i)
+        flags.append(not dominated)
+    return flags
+
+
+def order(hs: list[float], qs: list[float]) -> float | None:
+    """Observed order from the three finest runs (Richardson), if they converge monotonically."""
+    if len(qs) < 3:
+        return None
+    (h1, q1), (h2, q2), (h3, q3) = sorted(zip(hs, qs))[:3]  # finest first
+    d1, d2 = q2 - q1, q3 - q2
+    if d1 == 0 or d2 == 0 or (d1 > 0) != (d2 > 0):
+        return None
+    r = h2 / h1
+    return math.log(abs(d2 / d1)) / math.log(r)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--fine", action="store_true", help="add the finest rung (a/dx 8.1, D/20)")
+    ap.add_argument("--only", nargs="+", default=["hertz", "scratch20", "scratch60", "options"])
+    ap.add_argument("--force", action="store_true", help="rerun even if a summary exists")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "ladder")
+    args = ap.parse_args()
+    fvpm = ROOT / "target" / "release" / "fvpm"
+    if not fvpm.exists():
+        subprocess.run(["cargo", "build", "--release", "-p", "fvpm-cli"], cwd=ROOT, check=True)
+
+    studies: dict[str, list[dict]] = {}
+    if "hertz" in args.only:
+        rows = []
+        for label, dx, sets in hertz_runs(args.fine):
+            out = args.out / "hertz" / label.replace(" ", "_")
+            s = run(fvpm, out, sets, args.force)
+            ratio = last_load(out) / hertz_force(s["depth_m"])
+            rows.append(dict(label=label, h=dx, s=s, value=ratio, error=abs(ratio - 1.0),
+                             result=f"F/F_Hertz {ratio:.3f} (a/dx {math.sqrt(R * s['depth_m']) / dx:.1f})"))
+        studies["hertz"] = rows
+    refs: dict[str, dict] = {}
+    for name, depth in [("scratch20", 20.0), ("scratch60", 60.0)]:
+        if name not in args.only and not (name == "scratch60" and "options" in args.only):
+            continue
+        rows = []
+        for label, dx, sets in scratch_runs(depth, args.fine):
+            out = args.out / name / label.replace("/", "_")
+            s = run(fvpm, out, sets, args.force)
+            rows.append(dict(label=label, h=dx, s=s))
+        ref = min(rows, key=lambda r: r["h"])["s"]
+        refs[name] = ref
+        for r in rows:
+            L, F = r["s"]["normal_load_mean_N"], r["s"]["tangential_force_mean_N"]
+            r["value"] = (L, F)
+            r["error"] = max(abs(L / ref["normal_load_mean_N"] - 1), abs(F / ref["tangential_force_mean_N"] - 1))
+            r["result"] = f"L {L:.2f} N, F {F:.2f} N"
+        if name in args.only:
+            studies[name] = rows
+    if "options" in args.only:
+        ref = refs["scratch60"]
+        rows = []
+        for label, dx, sets in option_runs():
+            out = args.out / "options" / label.replace(" ", "_").replace(",", "").replace("(", "").replace(")", "")
+            s = run(fvpm, out, sets, args.force)
+            L, F = s["normal_load_mean_N"], s["tangential_force_mean_N"]
+            err = max(abs(L / ref["normal_load_mean_N"] - 1), abs(F / ref["tangential_force_mean_N"] - 1))
+            rows.append(dict(label=label, h=dx, s=s, value=(L, F), error=err,
+                             result=f"L {L:.2f} N, F {F:.2f} N"))
+        studies["options"] = rows
+
+    lines = ["# Speed against accuracy", "",
+             "Generated by `python3 cases/ladder.py" + (" --fine" if args.fine else "") + "` "
+             "(2-core machine; wall times compare within one invocation only). Scratch errors are "
+             "against the finest run of the same depth (Leroch et al.'s experiment is not "
+             "available); Hertz against the analytic force.", ""]
+    for name, rows in studies.items():
+        flags = pareto([(r["s"]["wall_seconds"], r["error"]) for r in rows])
+        lines += [f"## {name}", "",
+                  "| run | particles | steps | wall (s) | particle-steps/s | result | error | Pareto |",
+                  "|---|---:|---:|---:|---:|---|---:|:---:|"]
+        for r, p in zip(rows, flags):
+            s = r["s"]
+            lines.append(f"| {r['label']} | {s['particles']} | {s['steps']} | {s['wall_seconds']:.1f} "
+                         f"| {s['particle_steps_per_second']:.3g} | {r['result']} | {100 * r['error']:.2f} % "
+                         f"| {'yes' if p else ''} |")
+        if name.startswith("scratch"):
+            hs = [r["h"] for r in rows]
+            for k, q in [("L", 0), ("F", 1)]:
+                p = order(hs, [r["value"][q] for r in rows])
+                lines.append(f"\nObserved order of {k} (three finest runs): "
+                             + (f"{p:.2f}" if p is not None else "not monotone"))
+        if name == "hertz":
+            p = order([r["h"] for r in rows], [r["value"] for r in rows])
+            lines.append("\nObserved order of F (three finest runs): " + (f"{p:.2f}" if p is not None else "not monotone"))
+        lines.append("")
+    (ROOT / "docs").mkdir(exist_ok=True)
+    (ROOT / "docs" / "ladder.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: table written, charts skipped", file=sys.stderr)
+        return 0
+    img = ROOT / "docs" / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    for name, rows in studies.items():
+        pts = [(r["s"]["wall_seconds"], max(r["error"], 1e-4)) for r in rows]
+        flags = pareto([(r["s"]["wall_seconds"], r["error"]) for r in rows])
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.scatter([p[0] for p in pts], [100 * p[1] for p in pts], c=["C3" if f else "C0" for f in flags])
+        for r, p in zip(rows, pts):
+            ax.annotate(r["label"], (p[0], 100 * p[1]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        front = sorted(p for p, f in zip(pts, flags) if f)
+        ax.plot([p[0] for p in front], [100 * p[1] for p in front], "C3--", lw=1, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time on 2 cores (s)")
+        ax.set_ylabel("error (%)")
+        ax.set_title(name)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(img / f"ladder_{name}.png", dpi=120)
+        plt.close(fig)
+    print("charts in", img)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
