@@ -410,7 +410,8 @@ fn homogeneous_compression_follows_johnson_cook() {
     // strain curve A + B ε_p^n (seed Table 2) within 1 % up to ε_p = 0.5, where the true
     // stress is the volume average of σ_xx − σ_zz (= platen force / current area in
     // equilibrium) and ε_p = ln(l0/l) − σ/E from the platen's position. Also checked: the
-    // mean particle ε_p against the platen's (2 %). Printed, not asserted: the worst
+    // mean particle ε_p against the platen's (2 %), and the energy books (1 %). Printed,
+    // not asserted: the worst
     // interior particle's σ_xx − σ_zz against its own A + B ε_p,i^n (local departures
     // from a uniaxial state).
     let dx = 1e-4;
@@ -499,5 +500,11 @@ fn homogeneous_compression_follows_johnson_cook() {
     assert!(
         worst_strain <= 0.02,
         "particle plastic strain misses the platen's by {worst_strain}"
+    );
+    // and the books close: the platen's work (S6) = plastic work + elastic + kinetic
+    assert!(
+        sim.energies.relative_error() <= 0.01,
+        "energy balance error {}",
+        sim.energies.relative_error()
     );
 }
