@@ -1,7 +1,8 @@
 //! The fvpm command-line interface: a thin front end over `fvpm-core` (no physics here).
 //!
 //! `fvpm CASE.toml` (or `fvpm run CASE.toml`) runs a scratch case and writes its outputs;
-//! `fvpm check CASE.toml` validates it and prints what it implies. Exit codes: 0 done,
+//! `fvpm check CASE.toml` validates it and prints what it implies; `fvpm resume
+//! DIR/checkpoint.h5` continues a run from its checkpoint. Exit codes: 0 done,
 //! 2 bad input, 3 numerical instability, 1 other errors.
 
 use std::io::IsTerminal;
@@ -11,7 +12,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use fvpm_core::case::{self, LoadedCase};
-use fvpm_core::io;
+use fvpm_core::checkpoint::{self, CheckpointError};
+use fvpm_core::output::RunOutputs;
 use fvpm_core::scratch::ScratchRun;
 
 /// Exit code for a bad case or bad arguments.
@@ -56,6 +58,10 @@ enum Command {
     Run { case: PathBuf },
     /// Validate a case and print what it implies (particles, time step, steps).
     Check { case: PathBuf },
+    /// Continue a run from its checkpoint (e.g. out/scratch/checkpoint.h5); results go to
+    /// the checkpoint's folder unless --out is given. --set is not allowed: the case is the
+    /// checkpoint's.
+    Resume { checkpoint: PathBuf },
 }
 
 /// Entry point shared by the `fvpm` binary and the Python package's console script.
@@ -75,6 +81,7 @@ where
     let (cmd, path) = match (&cli.command, &cli.case) {
         (Some(Command::Run { case }), _) => ("run", case.clone()),
         (Some(Command::Check { case }), _) => ("check", case.clone()),
+        (Some(Command::Resume { checkpoint }), _) => ("resume", checkpoint.clone()),
         (None, Some(case)) => ("run", case.clone()),
         (None, None) => {
             eprintln!("fvpm: give a case file, e.g. `fvpm cases/scratch.toml` (see --help)");
@@ -93,6 +100,19 @@ where
             eprintln!("fvpm: cannot set up {n} threads: {e}");
             return 1;
         }
+    }
+    if cmd == "resume" {
+        if !cli.common.set.is_empty() {
+            eprintln!("fvpm: resume continues the checkpoint's own case: --set is not allowed");
+            return EXIT_BAD_INPUT;
+        }
+        return match resume(&path, &cli.common) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("fvpm: {e:#}");
+                1
+            }
+        };
     }
     let loaded = match case::load(&path, &cli.common.set) {
         Ok(c) => c,
@@ -162,25 +182,55 @@ fn check(loaded: &LoadedCase) -> Result<i32> {
     Ok(0)
 }
 
-fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {
-    io::write_atomic(&dir.join(name), bytes)
-        .with_context(|| format!("writing {}", dir.join(name).display()))
-}
-
 fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
     let t0 = Instant::now();
-    let mut run = match build(loaded) {
+    let run = match build(loaded) {
         Ok(r) => r,
         Err(code) => return Ok(code),
     };
     let dir = loaded.output_dir(common.out.as_deref());
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    write(&dir, "case.toml", loaded.text.as_bytes())?;
-    write(
-        &dir,
-        "particles_0000.vtk",
-        io::snapshot_vtk(&run.sim).as_bytes(),
-    )?;
+    let outputs = RunOutputs::start(&dir, &run, &loaded.text)
+        .with_context(|| format!("writing the first outputs into {}", dir.display()))?;
+    drive(run, outputs, common, t0)
+}
+
+fn resume(path: &Path, common: &Common) -> Result<i32> {
+    let t0 = Instant::now();
+    let resumed = match checkpoint::read(path) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("fvpm: {e}");
+            return Ok(match e {
+                CheckpointError::Read(_) | CheckpointError::Case(_) => EXIT_BAD_INPUT,
+                _ => 1,
+            });
+        }
+    };
+    let (run, mut outputs) = (resumed.run, resumed.outputs);
+    if let Some(dir) = &common.out {
+        outputs
+            .relocate(dir)
+            .with_context(|| format!("moving the outputs to {}", dir.display()))?;
+    }
+    if !common.quiet {
+        eprintln!(
+            "fvpm: resuming {} at step {}, t = {:.3e} s",
+            path.display(),
+            run.sim.step,
+            run.sim.time
+        );
+    }
+    drive(run, outputs, common, t0)
+}
+
+/// The time loop shared by `run` and `resume`: steps, scheduled outputs, progress, results.
+fn drive(
+    mut run: ScratchRun,
+    mut outputs: RunOutputs,
+    common: &Common,
+    t0: Instant,
+) -> Result<i32> {
+    let dir = outputs.dir.clone();
     let end = run.end_time();
     let n = run.stats.count;
     if !common.quiet {
@@ -188,7 +238,7 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
             "fvpm: {} particles, dt {:.3e} s, ~{:.0} steps to t = {:.3e} s → {}",
             n,
             run.sim.dt,
-            end / run.sim.dt,
+            (end - run.sim.time) / run.sim.dt,
             end,
             dir.display()
         );
@@ -207,23 +257,16 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
         None
     };
     let mut last_log = Instant::now();
-    let mut next_snap = run.case.output.snapshot_interval;
-    let mut snap_k = 1;
+    let (step0, time0) = (run.sim.step, run.sim.time);
     let mut failure = None;
     while !run.finished() {
         if let Err(e) = run.step() {
             failure = Some(e.to_string());
             break;
         }
-        if run.case.output.snapshot_interval > 0.0 && run.sim.time >= next_snap {
-            write(
-                &dir,
-                &format!("particles_{snap_k:04}.vtk"),
-                io::snapshot_vtk(&run.sim).as_bytes(),
-            )?;
-            snap_k += 1;
-            next_snap += run.case.output.snapshot_interval;
-        }
+        outputs
+            .after_step(&run, t0.elapsed().as_secs_f64())
+            .with_context(|| format!("writing outputs into {}", dir.display()))?;
         let frac = run.sim.time / end;
         let wall = t0.elapsed().as_secs_f64();
         let (l, f, _) = run.loads();
@@ -231,7 +274,7 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
             "step {} t {:.3e} s {:.0} steps/s L {:.3} N F {:.3} N",
             run.sim.step,
             run.sim.time,
-            run.sim.step as f64 / wall.max(1e-9),
+            (run.sim.step - step0) as f64 / wall.max(1e-9),
             l,
             f
         );
@@ -239,8 +282,9 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
             b.set_position((frac * 1000.0) as u64);
             b.set_message(msg);
         } else if !common.quiet && last_log.elapsed().as_secs_f64() >= 10.0 {
-            let eta = if frac > 0.0 {
-                wall * (1.0 - frac) / frac
+            let done = (run.sim.time - time0) / (end - time0).max(1e-300);
+            let eta = if done > 0.0 {
+                wall * (1.0 - done) / done
             } else {
                 f64::NAN
             };
@@ -252,7 +296,8 @@ fn run(loaded: &LoadedCase, common: &Common) -> Result<i32> {
         b.finish_and_clear();
     }
     let wall = t0.elapsed().as_secs_f64();
-    let summary = io::write_results(&dir, &run, None, wall, failure.clone())
+    let summary = outputs
+        .finish(&run, wall, failure.clone())
         .with_context(|| format!("writing the results into {}", dir.display()))?;
     if let Some(e) = failure {
         eprintln!("fvpm: stopped: {e}");

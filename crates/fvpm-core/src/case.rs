@@ -76,6 +76,8 @@ pub struct Output {
     pub snapshot_interval: f64,
     /// Topography grid spacing as a fraction of the finest particle spacing.
     pub topography_resolution: f64,
+    /// Interval between checkpoints (s); 0 writes none.
+    pub checkpoint_interval: f64,
 }
 
 impl Default for Output {
@@ -85,6 +87,7 @@ impl Default for Output {
             force_interval: 2e-8,
             snapshot_interval: 0.0,
             topography_resolution: 0.5,
+            checkpoint_interval: 0.0,
         }
     }
 }
@@ -344,6 +347,7 @@ impl Case {
         nonneg("output.force_interval", o.force_interval)?;
         nonneg("output.snapshot_interval", o.snapshot_interval)?;
         pos("output.topography_resolution", o.topography_resolution)?;
+        nonneg("output.checkpoint_interval", o.checkpoint_interval)?;
         Ok(())
     }
 }

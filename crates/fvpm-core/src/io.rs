@@ -1,11 +1,13 @@
-//! Output files. Every file is written atomically (to `name.tmp`, then renamed), so a
-//! killed run never leaves a half-written file: earlier outputs stay intact.
+//! Output files. Every file is written atomically (to `name.tmp` in the same folder, synced,
+//! then renamed), so a killed run never leaves a half-written file under a final name:
+//! earlier outputs stay intact.
 //!
 //! * `forces.csv`: t_s, x_m, y_m, z_m, normal_N, tangential_N, lateral_N
 //! * `summary.json`: the run's numbers (SI units, keys end in their unit)
 //! * `topography.csv` (x_m, y_m, z_m) and `topography.png` (height map, grey levels),
 //!   `profile.csv` (the cross-section at mid-slide)
-//! * `particles_NNNN.vtk`: particle snapshots (legacy VTK polydata, opens in ParaView)
+//! * `particles_NNNN.h5` + `particles.xdmf`: particle snapshots ([`crate::snapshot`])
+//! * `checkpoint.h5`: the latest checkpoint ([`crate::checkpoint`])
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -13,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::scratch::{ForceRecord, Groove, ScratchRun, Topography};
-use crate::solver::Simulation;
+use crate::snapshot::Series;
 
 /// Write `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -257,64 +259,21 @@ fn png_grey(w: u32, h: u32, raw: &[u8]) -> Vec<u8> {
     out
 }
 
-/// A particle snapshot as legacy-VTK polydata (ASCII): positions and per-particle fields.
-pub fn snapshot_vtk(sim: &Simulation) -> String {
-    let p = &sim.particles;
-    let idx: Vec<usize> = (0..p.len()).filter(|&i| p.active[i]).collect();
-    let n = idx.len();
-    let mut s = format!(
-        "# vtk DataFile Version 3.0\nfvpm particles t = {:.9e} s\nASCII\nDATASET POLYDATA\nPOINTS {n} double\n",
-        sim.time
-    );
-    for &i in &idx {
-        s.push_str(&format!(
-            "{:e} {:e} {:e}\n",
-            p.x[i][0], p.x[i][1], p.x[i][2]
-        ));
-    }
-    s.push_str(&format!("VERTICES {n} {}\n", 2 * n));
-    for k in 0..n {
-        s.push_str(&format!("1 {k}\n"));
-    }
-    s.push_str(&format!("POINT_DATA {n}\n"));
-    let scalar = |s: &mut String, name: &str, f: &dyn Fn(usize) -> f64| {
-        s.push_str(&format!("SCALARS {name} double 1\nLOOKUP_TABLE default\n"));
-        for &i in &idx {
-            s.push_str(&format!("{:e}\n", f(i)));
-        }
-    };
-    scalar(&mut s, "plastic_strain", &|i| p.eps_p[i]);
-    scalar(&mut s, "damage", &|i| p.damage[i]);
-    scalar(&mut s, "pressure_Pa", &|i| p.pressure[i]);
-    scalar(&mut s, "von_mises_Pa", &|i| {
-        crate::material::von_mises(&p.s[i])
-    });
-    scalar(&mut s, "half_width_m", &|i| p.h[i]);
-    scalar(&mut s, "id", &|i| p.id[i] as f64);
-    s.push_str("VECTORS velocity_m_per_s double\n");
-    for &i in &idx {
-        s.push_str(&format!(
-            "{:e} {:e} {:e}\n",
-            p.v[i][0], p.v[i][1], p.v[i][2]
-        ));
-    }
-    s
-}
-
-/// Write a scratch run's results into `dir` (created if needed): forces.csv,
-/// topography.csv/png, profile.csv (mid-slide), particles_final.vtk, summary.json, and the
-/// case text as case.toml when given. Returns the summary. Used by every front end.
+/// Write a scratch run's results into `dir` (created if needed): case.toml (the effective
+/// case text), forces.csv, topography.csv/png, profile.csv (mid-slide), the final particle
+/// snapshot (HDF5, added to `series` — or, without one, to a new series in `dir`, i.e.
+/// particles_0000.h5 and particles.xdmf) and summary.json. Returns the summary. Used by every
+/// front end.
 pub fn write_results(
     dir: &Path,
     run: &ScratchRun,
-    case_text: Option<&str>,
+    case_text: &str,
     wall_seconds: f64,
     error: Option<String>,
+    series: Option<&mut Series>,
 ) -> std::io::Result<Summary> {
     std::fs::create_dir_all(dir)?;
-    if let Some(text) = case_text {
-        write_atomic(&dir.join("case.toml"), text.as_bytes())?;
-    }
+    write_atomic(&dir.join("case.toml"), case_text.as_bytes())?;
     write_atomic(&dir.join("forces.csv"), forces_csv(&run.records).as_bytes())?;
     let topo = run.topography();
     let level = run.initial_level;
@@ -331,10 +290,10 @@ pub fn write_results(
         &dir.join("topography.png"),
         &topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
     )?;
-    write_atomic(
-        &dir.join("particles_final.vtk"),
-        snapshot_vtk(&run.sim).as_bytes(),
-    )?;
+    match series {
+        Some(s) => s.write(run, case_text)?,
+        None => Series::new(dir).write(run, case_text)?,
+    };
     let s = summary(
         run,
         groove,

@@ -12,17 +12,28 @@
 //! - [`geometry`]: exact particle volumes V_i, interaction vectors Γ_ij, β_ij and the
 //!   free-surface vectors B_i, by one sweep per box face (`docs/theory.md`).
 //! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
+//! - [`solver`]: the explicit updated-Lagrangian scheme; [`solver::state`] captures and
+//!   restores its complete dynamic state.
+//! - [`contact`], [`scene`], [`scratch`]: rigid tools, the hull specimen, the scratch driver.
+//! - [`case`]: strict TOML cases.
+//! - [`io`]: CSV/JSON/PNG results and atomic writes; [`h5`]: HDF5 plumbing;
+//!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar; [`checkpoint`]: checkpoint files;
+//!   [`output`]: the output schedule of a run (snapshots, checkpoints, final results).
 
 pub mod case;
+pub mod checkpoint;
 pub mod cloud;
 pub mod contact;
 pub mod error;
 pub mod geometry;
+pub mod h5;
 pub mod io;
 pub mod material;
 pub mod neighbours;
+pub mod output;
 pub mod scene;
 pub mod scratch;
+pub mod snapshot;
 pub mod solver;
 
 pub use cloud::{Boxes, Cloud};

@@ -13,7 +13,7 @@ use crate::scene::{scratch_specimen, SceneError, Specimen, SpecimenStats};
 use crate::solver::{Kind, Setup, Simulation, SolverError};
 
 /// One row of forces.csv.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ForceRecord {
     pub t_s: f64,
     pub x_m: f64,
@@ -39,6 +39,16 @@ pub struct ScratchRun {
     /// Largest depth of a particle centre inside the sphere so far, over the particle's
     /// box width 2h (0 if no centre ever entered).
     max_penetration: f64,
+}
+
+/// The scratch driver's own state beyond the solver's: the force rows so far, when the
+/// next row is due, the reference level and the largest penetration seen (for checkpoints).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriverState {
+    pub records: Vec<ForceRecord>,
+    pub next_record: f64,
+    pub initial_level: f64,
+    pub max_penetration: f64,
 }
 
 /// Could not build the scene.
@@ -109,6 +119,24 @@ impl ScratchRun {
         run.initial_level = topo.reference_level();
         run.record();
         Ok(run)
+    }
+
+    /// The driver's state (see [`DriverState`]); the solver's is `self.sim.capture_state()`.
+    pub fn driver_state(&self) -> DriverState {
+        DriverState {
+            records: self.records.clone(),
+            next_record: self.next_record,
+            initial_level: self.initial_level,
+            max_penetration: self.max_penetration,
+        }
+    }
+
+    /// Put back a driver state captured from a run of the same case.
+    pub fn restore_driver_state(&mut self, d: DriverState) {
+        self.records = d.records;
+        self.next_record = d.next_record;
+        self.initial_level = d.initial_level;
+        self.max_penetration = d.max_penetration;
     }
 
     /// Simulated end time (s).

@@ -49,6 +49,8 @@ use crate::material::{
 };
 use crate::neighbours::{self, Neighbours};
 
+pub mod state;
+
 /// Numerical options of the solver. Defaults were chosen from the validation tests
 /// (`docs/validation.md`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -683,7 +683,7 @@ fn write_results(
     wall: f64,
     error: Option<String>,
 ) -> Result<String, BindingError> {
-    let summary = io::write_results(dir, run, Some(case_text), wall, error).map_err(|source| {
+    let summary = io::write_results(dir, run, case_text, wall, error, None).map_err(|source| {
         BindingError::Io {
             path: dir.to_path_buf(),
             source,

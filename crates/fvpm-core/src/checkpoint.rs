@@ -1,0 +1,415 @@
+//! Checkpoints: everything a scratch run needs to continue bit for bit, in one HDF5 file
+//! (format `fvpm checkpoint`, version 1; every float is stored as f64, so nothing is
+//! rounded). Written atomically (temporary file, then rename): a kill at any moment leaves
+//! the previous checkpoint whole.
+//!
+//! Layout:
+//! * `/` attributes: `format`, `version`, `case` (the effective case TOML), `time` (s),
+//!   `step`, `wall_seconds` (wall time of the run so far).
+//! * `/solver`: the [`SolverState`] — the particle arrays (`x`, `v`, `h`, `mass`, `rho`,
+//!   `pressure`, `s` (N, 6), `eps_p`, `eps_dot_p`, `damage`, `material` u16, `kind` i64 with
+//!   −1 free, −2 fixed, g ≥ 0 prescribed by group g, `active` u8, `id` u64), the carried
+//!   solver arrays (`accel`, `contact_force`, `velocity_gradient` and `correction` (N, 9)),
+//!   the neighbour list (`nb_offsets` u64, `nb_index`, `nb_rev` u32), the cached geometry
+//!   (`volume`, `boundary`, `exposed_area`, `gamma`, `moment`, `beta`, `ell`), `x_build`,
+//!   `had_neighbours`, `tool_forces`, `energies` (8: kinetic, elastic, plastic_work,
+//!   dissipated, external_work, removed, initial, scale), `removed` (6: mass, momentum x y
+//!   z, energy, count); attributes `time`, `step`, `dt`, `neighbour_builds` and `tools` (the
+//!   rigid tools and their motion as JSON, floats in shortest round-trip form).
+//! * `/scratch`: the driver's `records` (M, 7: t, x, y, z, L, F, lateral) and attributes
+//!   `next_record`, `initial_level`, `max_penetration`.
+//! * `/outputs`: the schedule ([`RunOutputs`]): attributes `next_snapshot`,
+//!   `next_checkpoint`; datasets `snapshot_time`, `snapshot_step`, `snapshot_particles` and
+//!   the attribute `snapshot_files` (names, one per line).
+
+use std::path::Path;
+
+use thiserror::Error;
+
+use crate::case::{self, CaseError};
+use crate::h5;
+use crate::output::RunOutputs;
+use crate::scratch::{DriverState, ForceRecord, ScratchError, ScratchRun};
+use crate::snapshot::{Series, SeriesEntry};
+use crate::solver::state::SolverState;
+use crate::solver::{Energies, Kind, Particles, Removed, SolverError};
+
+const FORMAT: &str = "fvpm checkpoint";
+const VERSION: u32 = 1;
+
+/// A checkpoint that cannot be read or does not fit its own case.
+#[derive(Debug, Error)]
+pub enum CheckpointError {
+    #[error("{0}")]
+    Read(String),
+    #[error("checkpoint case: {0}")]
+    Case(#[from] CaseError),
+    #[error("checkpoint case: {0}")]
+    Scene(#[from] ScratchError),
+    #[error("{file}: state does not fit its case: {source}")]
+    State {
+        file: String,
+        #[source]
+        source: SolverError,
+    },
+}
+
+fn kind_code(k: Kind) -> i64 {
+    match k {
+        Kind::Free => -1,
+        Kind::Fixed => -2,
+        Kind::Prescribed(g) => i64::from(g),
+    }
+}
+
+fn kind_of(c: i64) -> Result<Kind, String> {
+    match c {
+        -1 => Ok(Kind::Free),
+        -2 => Ok(Kind::Fixed),
+        g if (0..=i64::from(u16::MAX)).contains(&g) => Ok(Kind::Prescribed(g as u16)),
+        other => Err(format!("particle kind code {other} is not defined")),
+    }
+}
+
+fn flat9(m: &[[[f64; 3]; 3]]) -> Vec<f64> {
+    m.iter().flat_map(|r| r.iter().flatten().copied()).collect()
+}
+
+fn unflat9(v: &[f64]) -> Vec<[[f64; 3]; 3]> {
+    v.chunks_exact(9)
+        .map(|c| [[c[0], c[1], c[2]], [c[3], c[4], c[5]], [c[6], c[7], c[8]]])
+        .collect()
+}
+
+/// Write the checkpoint of `run` and its output schedule to `path` (atomically); `wall`
+/// is this session's wall time (s).
+pub fn write(
+    path: &Path,
+    run: &ScratchRun,
+    outputs: &RunOutputs,
+    wall: f64,
+) -> std::io::Result<()> {
+    let s = run.sim.capture_state();
+    let d = run.driver_state();
+    let tools = serde_json::to_string(&s.tools).map_err(std::io::Error::other)?;
+    h5::write_atomic(path, |f| {
+        h5::attr_str(f, "format", FORMAT)?;
+        h5::attr(f, "version", VERSION)?;
+        h5::attr_str(f, "case", &outputs.case_text)?;
+        h5::attr(f, "time", s.time)?;
+        h5::attr(f, "step", s.step)?;
+        h5::attr(f, "wall_seconds", outputs.wall_before + wall)?;
+        let g = f.create_group("solver")?;
+        let p = &s.particles;
+        let n = p.len();
+        h5::attr(&g, "time", s.time)?;
+        h5::attr(&g, "step", s.step)?;
+        h5::attr(&g, "dt", s.dt)?;
+        h5::attr(&g, "neighbour_builds", s.neighbour_builds)?;
+        h5::attr_str(&g, "tools", &tools)?;
+        h5::put3(&g, "x", &p.x, "m")?;
+        h5::put3(&g, "v", &p.v, "m/s")?;
+        h5::put(&g, "h", &p.h, &[n], Some("m"))?;
+        h5::put(&g, "mass", &p.mass, &[n], Some("kg"))?;
+        h5::put(&g, "rho", &p.rho, &[n], Some("kg/m^3"))?;
+        h5::put(&g, "pressure", &p.pressure, &[n], Some("Pa"))?;
+        h5::put(&g, "s", p.s.as_flattened(), &[n, 6], Some("Pa"))?;
+        h5::put(&g, "eps_p", &p.eps_p, &[n], Some("1"))?;
+        h5::put(&g, "eps_dot_p", &p.eps_dot_p, &[n], Some("1/s"))?;
+        h5::put(&g, "damage", &p.damage, &[n], Some("1"))?;
+        h5::put(&g, "material", &p.material, &[n], None)?;
+        let kinds: Vec<i64> = p.kind.iter().map(|&k| kind_code(k)).collect();
+        h5::put(&g, "kind", &kinds, &[n], None)?;
+        let act: Vec<u8> = p.active.iter().map(|&a| u8::from(a)).collect();
+        h5::put(&g, "active", &act, &[n], None)?;
+        h5::put(&g, "id", &p.id, &[n], None)?;
+        h5::put3(&g, "accel", &s.accel, "m/s^2")?;
+        h5::put3(&g, "contact_force", &s.contact_force, "N")?;
+        h5::put(
+            &g,
+            "velocity_gradient",
+            &flat9(&s.velocity_gradient),
+            &[n, 9],
+            Some("1/s"),
+        )?;
+        h5::put(&g, "correction", &flat9(&s.correction), &[n, 9], Some("1"))?;
+        let nb = &s.neighbours;
+        let offsets: Vec<u64> = nb.offsets.iter().map(|&o| o as u64).collect();
+        let m = nb.index.len();
+        h5::put(&g, "nb_offsets", &offsets, &[offsets.len()], None)?;
+        h5::put(&g, "nb_index", &nb.index, &[m], None)?;
+        h5::put(&g, "nb_rev", &nb.rev, &[m], None)?;
+        h5::put(&g, "volume", &s.volume, &[n], Some("m^3"))?;
+        h5::put3(&g, "boundary", &s.boundary, "m^2")?;
+        h5::put(&g, "exposed_area", &s.exposed_area, &[n], Some("m^2"))?;
+        h5::put3(&g, "gamma", &s.gamma, "m^2")?;
+        h5::put(&g, "moment", &s.moment, &[m], Some("m^3"))?;
+        h5::put3(&g, "beta", &s.beta, "m^2")?;
+        h5::put(&g, "ell", &s.ell, &[n], Some("m"))?;
+        h5::put3(&g, "x_build", &s.x_build, "m")?;
+        let had: Vec<u8> = s.had_neighbours.iter().map(|&a| u8::from(a)).collect();
+        h5::put(&g, "had_neighbours", &had, &[n], None)?;
+        h5::put3(&g, "tool_forces", &s.tool_forces, "N")?;
+        let e = &s.energies;
+        let energies = [
+            e.kinetic,
+            e.elastic,
+            e.plastic_work,
+            e.dissipated,
+            e.external_work,
+            e.removed,
+            e.initial,
+            e.scale,
+        ];
+        h5::put(&g, "energies", &energies, &[8], Some("J"))?;
+        let r = &s.removed;
+        let removed = [
+            r.mass,
+            r.momentum[0],
+            r.momentum[1],
+            r.momentum[2],
+            r.energy,
+            r.count as f64,
+        ];
+        h5::put(&g, "removed", &removed, &[6], None)?;
+        h5::attr(&g, "removed_count", r.count as u64)?;
+
+        let gs = f.create_group("scratch")?;
+        let rec: Vec<f64> = d
+            .records
+            .iter()
+            .flat_map(|r| {
+                [
+                    r.t_s,
+                    r.x_m,
+                    r.y_m,
+                    r.z_m,
+                    r.normal_n,
+                    r.tangential_n,
+                    r.lateral_n,
+                ]
+            })
+            .collect();
+        h5::put(&gs, "records", &rec, &[d.records.len(), 7], None)?;
+        h5::attr(&gs, "next_record", d.next_record)?;
+        h5::attr(&gs, "initial_level", d.initial_level)?;
+        h5::attr(&gs, "max_penetration", d.max_penetration)?;
+
+        let go = f.create_group("outputs")?;
+        h5::attr(&go, "next_snapshot", outputs.next_snapshot)?;
+        h5::attr(&go, "next_checkpoint", outputs.next_checkpoint)?;
+        let es = &outputs.series.entries;
+        let k = es.len();
+        let times: Vec<f64> = es.iter().map(|e| e.time).collect();
+        let steps: Vec<u64> = es.iter().map(|e| e.step).collect();
+        let counts: Vec<u64> = es.iter().map(|e| e.particles as u64).collect();
+        h5::put(&go, "snapshot_time", &times, &[k], Some("s"))?;
+        h5::put(&go, "snapshot_step", &steps, &[k], None)?;
+        h5::put(&go, "snapshot_particles", &counts, &[k], None)?;
+        let files: Vec<&str> = es.iter().map(|e| e.file.as_str()).collect();
+        h5::attr_str(&go, "snapshot_files", &files.join("\n"))?;
+        Ok(())
+    })
+}
+
+/// A run rebuilt from a checkpoint.
+pub struct Resumed {
+    pub run: ScratchRun,
+    /// The schedule as it was at the checkpoint (its folder is the checkpoint's folder).
+    pub outputs: RunOutputs,
+}
+
+/// Read a checkpoint, rebuild its case and put the state back. The outputs' folder is the
+/// checkpoint's folder (see [`RunOutputs::relocate`] to write elsewhere), and their
+/// `wall_before` the wall time recorded in the checkpoint.
+pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
+    let file = path.display().to_string();
+    let ctx = |e: String| CheckpointError::Read(format!("{file}: {e}"));
+    let f = h5::open(path).map_err(CheckpointError::Read)?;
+    let format = h5::read_attr_str(&f, "format").map_err(ctx)?;
+    if format != FORMAT {
+        return Err(ctx(format!("not an fvpm checkpoint (format `{format}`)")));
+    }
+    let version: u32 = h5::read_attr(&f, "version").map_err(ctx)?;
+    if version != VERSION {
+        return Err(ctx(format!(
+            "checkpoint version {version}; this fvpm reads version {VERSION}"
+        )));
+    }
+    let text = h5::read_attr_str(&f, "case").map_err(ctx)?;
+    let wall: f64 = h5::read_attr(&f, "wall_seconds").map_err(ctx)?;
+    let (case, text) = case::parse(&text, &format!("{file} (case)"), &[])?;
+
+    let g = f
+        .group("solver")
+        .map_err(|e| ctx(format!("group `solver`: {e}")))?;
+    let n = h5::rows(&g, "x").map_err(ctx)?;
+    let nb_rows = h5::rows(&g, "nb_offsets").map_err(ctx)?;
+    let m = h5::rows(&g, "nb_index").map_err(ctx)?;
+    let get = |name: &str| h5::get::<f64>(&g, name, &[n]).map_err(ctx);
+    let get3 = |name: &str| h5::get3(&g, name, n).map_err(ctx);
+    let kinds = h5::get::<i64>(&g, "kind", &[n])
+        .and_then(|v| v.into_iter().map(kind_of).collect::<Result<Vec<_>, _>>())
+        .map_err(ctx)?;
+    let s6 = h5::get::<f64>(&g, "s", &[n, 6]).map_err(ctx)?;
+    let particles = Particles {
+        x: get3("x")?,
+        v: get3("v")?,
+        h: get("h")?,
+        mass: get("mass")?,
+        rho: get("rho")?,
+        pressure: get("pressure")?,
+        s: s6
+            .chunks_exact(6)
+            .map(|c| [c[0], c[1], c[2], c[3], c[4], c[5]])
+            .collect(),
+        eps_p: get("eps_p")?,
+        eps_dot_p: get("eps_dot_p")?,
+        damage: get("damage")?,
+        material: h5::get::<u16>(&g, "material", &[n]).map_err(ctx)?,
+        kind: kinds,
+        active: h5::get::<u8>(&g, "active", &[n])
+            .map_err(ctx)?
+            .into_iter()
+            .map(|a| a != 0)
+            .collect(),
+        id: h5::get::<u64>(&g, "id", &[n]).map_err(ctx)?,
+    };
+    let tools_json = h5::read_attr_str(&g, "tools").map_err(ctx)?;
+    let tools =
+        serde_json::from_str(&tools_json).map_err(|e| ctx(format!("attribute `tools`: {e}")))?;
+    let offsets: Vec<usize> = h5::get::<u64>(&g, "nb_offsets", &[nb_rows])
+        .map_err(ctx)?
+        .into_iter()
+        .map(|o| o as usize)
+        .collect();
+    let e = h5::get::<f64>(&g, "energies", &[8]).map_err(ctx)?;
+    let r = h5::get::<f64>(&g, "removed", &[6]).map_err(ctx)?;
+    let removed_count: u64 = h5::read_attr(&g, "removed_count").map_err(ctx)?;
+    let nt = h5::rows(&g, "tool_forces").map_err(ctx)?;
+    let state = SolverState {
+        particles,
+        tools,
+        time: h5::read_attr(&g, "time").map_err(ctx)?,
+        step: h5::read_attr(&g, "step").map_err(ctx)?,
+        dt: h5::read_attr(&g, "dt").map_err(ctx)?,
+        energies: Energies {
+            kinetic: e[0],
+            elastic: e[1],
+            plastic_work: e[2],
+            dissipated: e[3],
+            external_work: e[4],
+            removed: e[5],
+            initial: e[6],
+            scale: e[7],
+        },
+        removed: Removed {
+            count: removed_count as usize,
+            mass: r[0],
+            momentum: [r[1], r[2], r[3]],
+            energy: r[4],
+        },
+        tool_forces: h5::get3(&g, "tool_forces", nt).map_err(ctx)?,
+        velocity_gradient: unflat9(&h5::get::<f64>(&g, "velocity_gradient", &[n, 9]).map_err(ctx)?),
+        correction: unflat9(&h5::get::<f64>(&g, "correction", &[n, 9]).map_err(ctx)?),
+        accel: get3("accel")?,
+        contact_force: get3("contact_force")?,
+        neighbours: crate::neighbours::Neighbours {
+            offsets,
+            index: h5::get::<u32>(&g, "nb_index", &[m]).map_err(ctx)?,
+            rev: h5::get::<u32>(&g, "nb_rev", &[m]).map_err(ctx)?,
+        },
+        volume: get("volume")?,
+        boundary: get3("boundary")?,
+        exposed_area: get("exposed_area")?,
+        gamma: h5::get3(&g, "gamma", m).map_err(ctx)?,
+        moment: h5::get::<f64>(&g, "moment", &[m]).map_err(ctx)?,
+        beta: h5::get3(&g, "beta", m).map_err(ctx)?,
+        ell: get("ell")?,
+        x_build: get3("x_build")?,
+        had_neighbours: h5::get::<u8>(&g, "had_neighbours", &[n])
+            .map_err(ctx)?
+            .into_iter()
+            .map(|a| a != 0)
+            .collect(),
+        neighbour_builds: h5::read_attr(&g, "neighbour_builds").map_err(ctx)?,
+    };
+
+    let gs = f
+        .group("scratch")
+        .map_err(|e| ctx(format!("group `scratch`: {e}")))?;
+    let nr = h5::rows(&gs, "records").map_err(ctx)?;
+    let rec = h5::get::<f64>(&gs, "records", &[nr, 7]).map_err(ctx)?;
+    let driver = DriverState {
+        records: rec
+            .chunks_exact(7)
+            .map(|c| ForceRecord {
+                t_s: c[0],
+                x_m: c[1],
+                y_m: c[2],
+                z_m: c[3],
+                normal_n: c[4],
+                tangential_n: c[5],
+                lateral_n: c[6],
+            })
+            .collect(),
+        next_record: h5::read_attr(&gs, "next_record").map_err(ctx)?,
+        initial_level: h5::read_attr(&gs, "initial_level").map_err(ctx)?,
+        max_penetration: h5::read_attr(&gs, "max_penetration").map_err(ctx)?,
+    };
+
+    let go = f
+        .group("outputs")
+        .map_err(|e| ctx(format!("group `outputs`: {e}")))?;
+    let k = h5::rows(&go, "snapshot_time").map_err(ctx)?;
+    let times = h5::get::<f64>(&go, "snapshot_time", &[k]).map_err(ctx)?;
+    let steps = h5::get::<u64>(&go, "snapshot_step", &[k]).map_err(ctx)?;
+    let counts = h5::get::<u64>(&go, "snapshot_particles", &[k]).map_err(ctx)?;
+    let names = h5::read_attr_str(&go, "snapshot_files").map_err(ctx)?;
+    let names: Vec<&str> = if k == 0 {
+        Vec::new()
+    } else {
+        names.split('\n').collect()
+    };
+    if names.len() != k {
+        return Err(ctx(format!(
+            "{} snapshot names for {k} snapshots",
+            names.len()
+        )));
+    }
+    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".").to_path_buf()
+    } else {
+        dir
+    };
+    let series = Series {
+        dir: dir.clone(),
+        entries: (0..k)
+            .map(|i| SeriesEntry {
+                file: names[i].to_string(),
+                time: times[i],
+                step: steps[i],
+                particles: counts[i] as usize,
+            })
+            .collect(),
+    };
+    let outputs = RunOutputs {
+        dir,
+        case_text: text,
+        series,
+        next_snapshot: h5::read_attr(&go, "next_snapshot").map_err(ctx)?,
+        next_checkpoint: h5::read_attr(&go, "next_checkpoint").map_err(ctx)?,
+        wall_before: wall,
+    };
+
+    let mut run = ScratchRun::new(&case)?;
+    run.sim
+        .restore_state(state)
+        .map_err(|source| CheckpointError::State {
+            file: file.clone(),
+            source,
+        })?;
+    run.restore_driver_state(driver);
+    Ok(Resumed { run, outputs })
+}

@@ -1,0 +1,195 @@
+//! The complete dynamic state of a [`Simulation`], for checkpoints: everything a step reads
+//! that a fresh `Simulation::new` of the same setup would not reproduce.
+//!
+//! A step reads, besides the particles, time, dt, books and tools:
+//! * the accelerations of the previous step (the first half kick of velocity Verlet),
+//! * the neighbour list, built from the positions at the last rebuild (`x_build`, which also
+//!   decides the next rebuild), and the geometry cached at the last geometry update (V, B,
+//!   exposed areas, β per entry, ℓ per particle) — with `geometry_interval > 1` these belong
+//!   to older positions than the current ones, so they are stored, not recomputed,
+//! * `had_neighbours` (the hole check) and the last velocity gradients and corrections.
+//!
+//! What the setup determines (materials, options, groups, per-material constants, the
+//! Verlet skin) is not stored: [`Simulation::restore_state`] is applied to a simulation
+//! freshly built from the same case, and checks that the sizes agree.
+
+use super::{Energies, Particles, Removed, Simulation, SolverError};
+use crate::contact::Tool;
+use crate::material::Mat3;
+use crate::neighbours::Neighbours;
+
+/// A snapshot of everything [`Simulation::step`] carries from one step to the next.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverState {
+    pub particles: Particles,
+    pub tools: Vec<Tool>,
+    pub time: f64,
+    pub step: u64,
+    pub dt: f64,
+    pub energies: Energies,
+    pub removed: Removed,
+    pub tool_forces: Vec<[f64; 3]>,
+    pub velocity_gradient: Vec<Mat3>,
+    pub correction: Vec<Mat3>,
+    pub accel: Vec<[f64; 3]>,
+    pub contact_force: Vec<[f64; 3]>,
+    pub neighbours: Neighbours,
+    /// Cached geometry of the last geometry update: V_i, B_i, exposed areas a_i.
+    pub volume: Vec<f64>,
+    pub boundary: Vec<[f64; 3]>,
+    pub exposed_area: Vec<f64>,
+    /// Γ and volume moments per CSR entry of the last geometry update.
+    pub gamma: Vec<[f64; 3]>,
+    pub moment: Vec<f64>,
+    /// β per CSR entry and ℓ per particle of the last geometry update.
+    pub beta: Vec<[f64; 3]>,
+    pub ell: Vec<f64>,
+    /// Positions at the last neighbour-list rebuild.
+    pub x_build: Vec<[f64; 3]>,
+    pub had_neighbours: Vec<bool>,
+    pub neighbour_builds: u64,
+}
+
+impl Simulation {
+    /// Capture the dynamic state (see the module documentation).
+    pub fn capture_state(&self) -> SolverState {
+        SolverState {
+            particles: self.particles.clone(),
+            tools: self.tools.clone(),
+            time: self.time,
+            step: self.step,
+            dt: self.dt,
+            energies: self.energies,
+            removed: self.removed,
+            tool_forces: self.tool_forces.clone(),
+            velocity_gradient: self.velocity_gradient.clone(),
+            correction: self.correction.clone(),
+            accel: self.accel.clone(),
+            contact_force: self.contact_force.clone(),
+            neighbours: self.nb.clone(),
+            volume: self.geo.volume.clone(),
+            boundary: self.geo.boundary.clone(),
+            exposed_area: self.geo.exposed_area.clone(),
+            gamma: self.geo.gamma.clone(),
+            moment: self.geo.moment.clone(),
+            beta: self.beta.clone(),
+            ell: self.ell.clone(),
+            x_build: self.x_build.clone(),
+            had_neighbours: self.had_neighbours.clone(),
+            neighbour_builds: self.neighbour_builds,
+        }
+    }
+
+    /// Put a captured state back into a simulation built from the same setup; the next
+    /// step then continues bit for bit as the captured one would have. Sizes that do not
+    /// match this simulation (another case, a corrupt checkpoint) are an error and leave
+    /// the simulation unchanged.
+    pub fn restore_state(&mut self, s: SolverState) -> Result<(), SolverError> {
+        let n = self.particles.len();
+        let p = &s.particles;
+        let per_particle = [
+            ("positions", p.x.len()),
+            ("velocities", p.v.len()),
+            ("half-widths", p.h.len()),
+            ("masses", p.mass.len()),
+            ("densities", p.rho.len()),
+            ("pressures", p.pressure.len()),
+            ("deviators", p.s.len()),
+            ("plastic strains", p.eps_p.len()),
+            ("plastic strain rates", p.eps_dot_p.len()),
+            ("damage", p.damage.len()),
+            ("materials", p.material.len()),
+            ("kinds", p.kind.len()),
+            ("active flags", p.active.len()),
+            ("ids", p.id.len()),
+            ("velocity gradients", s.velocity_gradient.len()),
+            ("corrections", s.correction.len()),
+            ("accelerations", s.accel.len()),
+            ("contact forces", s.contact_force.len()),
+            ("volumes", s.volume.len()),
+            ("boundary vectors", s.boundary.len()),
+            ("exposed areas", s.exposed_area.len()),
+            ("lengths", s.ell.len()),
+            ("build positions", s.x_build.len()),
+            ("neighbour flags", s.had_neighbours.len()),
+            ("neighbour rows", s.neighbours.len()),
+        ];
+        for (what, len) in per_particle {
+            if len != n {
+                return Err(SolverError::BadSetup(format!(
+                    "state has {len} {what} for {n} particles"
+                )));
+            }
+        }
+        let m = s.neighbours.index.len();
+        for (what, len) in [
+            ("reverse entries", s.neighbours.rev.len()),
+            ("Γ entries", s.gamma.len()),
+            ("moments", s.moment.len()),
+            ("β entries", s.beta.len()),
+        ] {
+            if len != m {
+                return Err(SolverError::BadSetup(format!(
+                    "state has {len} {what} for {m} neighbour entries"
+                )));
+            }
+        }
+        s.neighbours
+            .check_invariants()
+            .map_err(|e| SolverError::BadSetup(format!("state neighbour list: {e}")))?;
+        if s.tools.len() != self.tools.len() || s.tool_forces.len() != self.tools.len() {
+            return Err(SolverError::BadSetup(format!(
+                "state has {} tools and {} tool forces, the setup {} tools",
+                s.tools.len(),
+                s.tool_forces.len(),
+                self.tools.len()
+            )));
+        }
+        for t in &s.tools {
+            t.validate().map_err(SolverError::BadSetup)?;
+        }
+        let nmat = self.materials.len();
+        if let Some(i) = p.material.iter().position(|&k| k as usize >= nmat) {
+            return Err(SolverError::BadSetup(format!(
+                "state: particle {i} names material {}, only {nmat} defined",
+                p.material[i]
+            )));
+        }
+        let ngroups = self.groups.len();
+        if let Some(i) = p
+            .kind
+            .iter()
+            .position(|k| matches!(k, super::Kind::Prescribed(g) if *g as usize >= ngroups))
+        {
+            return Err(SolverError::BadSetup(format!(
+                "state: particle {i} names a velocity group that is not defined"
+            )));
+        }
+        self.particles = s.particles;
+        self.tools = s.tools;
+        self.time = s.time;
+        self.step = s.step;
+        self.dt = s.dt;
+        self.energies = s.energies;
+        self.removed = s.removed;
+        self.tool_forces = s.tool_forces;
+        self.velocity_gradient = s.velocity_gradient;
+        self.correction = s.correction;
+        self.accel = s.accel;
+        self.contact_force = s.contact_force;
+        self.nb = s.neighbours;
+        self.geo.volume = s.volume;
+        self.geo.boundary = s.boundary;
+        self.geo.exposed_area = s.exposed_area;
+        self.geo.gamma = s.gamma;
+        self.geo.moment = s.moment;
+        self.beta = s.beta;
+        self.ell = s.ell;
+        self.x_build = s.x_build;
+        self.had_neighbours = s.had_neighbours;
+        self.neighbour_builds = s.neighbour_builds;
+        // the boxes are recomputed from the positions at the start of every geometry update
+        self.boxes.update(&self.particles.x, &self.particles.h);
+        Ok(())
+    }
+}
