@@ -1,0 +1,278 @@
+//! Checkpoints and snapshots (issue 5): a run checkpointed at step k and resumed ends bit
+//! for bit where the uninterrupted run ends; snapshot files read back to the simulation's
+//! arrays; damaged checkpoint files are errors, not panics.
+
+use std::path::PathBuf;
+
+use fvpm_core::case;
+use fvpm_core::checkpoint::{self, CheckpointError};
+use fvpm_core::output::RunOutputs;
+use fvpm_core::scratch::{DriverState, ScratchRun};
+use fvpm_core::snapshot;
+use fvpm_core::solver::state::SolverState;
+use fvpm_core::solver::Kind;
+
+/// The seed case on an 866-particle specimen (80 µm spacing), geometry every 4 steps.
+fn tiny_case() -> (case::Case, String) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
+    let text = std::fs::read_to_string(path).expect("cases/scratch.toml");
+    let overrides: Vec<String> = [
+        "specimen.finest_spacing=80e-6",
+        "specimen.refined_radius=250e-6",
+        "specimen.total_radius=0.5e-3",
+        "specimen.scratch_length=0.6e-3",
+        "indenter.start_x=0.15e-3",
+        "indenter.slide_distance=0.2e-3",
+        "indenter.depth=30e-6",
+        "output.force_interval=0.0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    case::parse(&text, "cases/scratch.toml", &overrides).expect("tiny case")
+}
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Every number of a solver state and a driver state as bits, in a fixed order.
+fn fingerprint(s: &SolverState, d: &DriverState) -> Vec<u64> {
+    let mut out = Vec::new();
+    let mut f = |v: f64| out.push(v.to_bits());
+    let p = &s.particles;
+    for i in 0..p.len() {
+        p.x[i].iter().chain(&p.v[i]).copied().for_each(&mut f);
+        [p.h[i], p.mass[i], p.rho[i], p.pressure[i]]
+            .into_iter()
+            .for_each(&mut f);
+        p.s[i].iter().copied().for_each(&mut f);
+        [p.eps_p[i], p.eps_dot_p[i], p.damage[i]]
+            .into_iter()
+            .for_each(&mut f);
+        f(f64::from(p.material[i]));
+        f(match p.kind[i] {
+            Kind::Free => -1.0,
+            Kind::Fixed => -2.0,
+            Kind::Prescribed(g) => f64::from(g),
+        });
+        f(if p.active[i] { 1.0 } else { 0.0 });
+        f(p.id[i] as f64);
+    }
+    [s.time, s.dt, s.step as f64, s.neighbour_builds as f64]
+        .into_iter()
+        .for_each(&mut f);
+    let e = &s.energies;
+    [
+        e.kinetic,
+        e.elastic,
+        e.plastic_work,
+        e.dissipated,
+        e.external_work,
+        e.removed,
+        e.initial,
+        e.scale,
+    ]
+    .into_iter()
+    .for_each(&mut f);
+    s.tool_forces.iter().flatten().copied().for_each(&mut f);
+    s.accel.iter().flatten().copied().for_each(&mut f);
+    s.velocity_gradient
+        .iter()
+        .flatten()
+        .flatten()
+        .copied()
+        .for_each(&mut f);
+    s.beta.iter().flatten().copied().for_each(&mut f);
+    s.ell.iter().copied().for_each(&mut f);
+    s.volume.iter().copied().for_each(&mut f);
+    s.x_build.iter().flatten().copied().for_each(&mut f);
+    s.neighbours.index.iter().for_each(|&k| f(f64::from(k)));
+    for r in &d.records {
+        [
+            r.t_s,
+            r.x_m,
+            r.y_m,
+            r.z_m,
+            r.normal_n,
+            r.tangential_n,
+            r.lateral_n,
+        ]
+        .into_iter()
+        .for_each(&mut f);
+    }
+    [d.next_record, d.initial_level, d.max_penetration]
+        .into_iter()
+        .for_each(&mut f);
+    let tools = serde_json::to_string(&s.tools).unwrap();
+    out.extend(tools.bytes().map(u64::from));
+    out
+}
+
+fn first_difference(a: &[u64], b: &[u64]) -> Option<usize> {
+    if a.len() != b.len() {
+        return Some(a.len().min(b.len()));
+    }
+    a.iter().zip(b).position(|(x, y)| x != y)
+}
+
+fn steps(run: &mut ScratchRun, n: u64) {
+    while run.sim.step < n {
+        run.step().expect("step");
+    }
+}
+
+#[test]
+fn resume_from_a_checkpoint_is_bit_identical() {
+    let (case, text) = tiny_case();
+    let total = 120;
+    let mut straight = ScratchRun::new(&case).unwrap();
+    steps(&mut straight, total);
+    let reference = fingerprint(&straight.sim.capture_state(), &straight.driver_state());
+
+    // k = 37 is not a multiple of geometry_interval = 4: the cached geometry belongs to the
+    // positions of step 36, so a resume that recomputed it from the current ones would drift
+    let k = 37;
+    let dir = scratch_dir("resume-bit-identical");
+    let mut first = ScratchRun::new(&case).unwrap();
+    let outputs = RunOutputs::start(&dir, &first, &text).unwrap();
+    steps(&mut first, k);
+    let path = dir.join("checkpoint.h5");
+    checkpoint::write(&path, &first, &outputs, 0.0).unwrap();
+    let at_k = fingerprint(&first.sim.capture_state(), &first.driver_state());
+    let builds_at_k = first.sim.neighbour_builds;
+    drop(first);
+
+    let resumed = checkpoint::read(&path).unwrap();
+    let mut second = resumed.run;
+    assert_eq!(
+        first_difference(
+            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
+            &at_k
+        ),
+        None,
+        "the restored state differs from the captured one"
+    );
+    assert_eq!(resumed.outputs.series.entries.len(), 1);
+    assert_eq!(resumed.outputs.case_text, text);
+    assert!(second.sim.neighbour_builds >= 1);
+    steps(&mut second, total);
+    let builds = second.sim.neighbour_builds;
+    assert_eq!(
+        first_difference(
+            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
+            &reference
+        ),
+        None,
+        "resumed run differs from the uninterrupted one"
+    );
+    assert_eq!(
+        fvpm_core::io::forces_csv(&second.records),
+        fvpm_core::io::forces_csv(&straight.records)
+    );
+    // the stretch after the checkpoint rebuilt the neighbour list at least once
+    assert!(builds > builds_at_k, "no rebuild after step {k}");
+}
+
+#[test]
+fn a_resume_without_the_carried_state_drifts() {
+    // the control for the test above: putting back only the particles and books (no
+    // accelerations, no cached geometry) does not continue the run bit for bit
+    let (case, _) = tiny_case();
+    let total = 60;
+    let mut straight = ScratchRun::new(&case).unwrap();
+    steps(&mut straight, total);
+    let mut first = ScratchRun::new(&case).unwrap();
+    steps(&mut first, 37);
+    let mut partial = first.sim.capture_state();
+    let fresh = ScratchRun::new(&case).unwrap().sim.capture_state();
+    partial.accel = fresh.accel;
+    let mut second = ScratchRun::new(&case).unwrap();
+    second.sim.restore_state(partial).unwrap();
+    second.restore_driver_state(first.driver_state());
+    steps(&mut second, total);
+    assert_ne!(
+        first_difference(
+            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
+            &fingerprint(&straight.sim.capture_state(), &straight.driver_state())
+        ),
+        None
+    );
+}
+
+#[test]
+fn snapshot_arrays_read_back_exactly() {
+    let (case, text) = tiny_case();
+    let mut run = ScratchRun::new(&case).unwrap();
+    steps(&mut run, 30);
+    let dir = scratch_dir("snapshot-read-back");
+    let mut series = snapshot::Series::new(&dir);
+    let path = series.write(&run, &text).unwrap();
+    // the same state is not written twice
+    assert_eq!(series.write(&run, &text).unwrap(), path);
+    assert_eq!(series.entries.len(), 1);
+    let s = snapshot::read_snapshot(&path).unwrap();
+    let p = &run.sim.particles;
+    let bits3 = |v: &[[f64; 3]]| -> Vec<u64> { v.iter().flatten().map(|x| x.to_bits()).collect() };
+    assert_eq!(s.time.to_bits(), run.sim.time.to_bits());
+    assert_eq!(s.step, 30);
+    assert_eq!(s.case, text);
+    assert_eq!(bits3(&s.positions), bits3(&p.x));
+    assert_eq!(bits3(&s.velocities), bits3(&p.v));
+    let stress: Vec<f64> = (0..p.len()).flat_map(|i| p.stress(i)).collect();
+    assert_eq!(s.stress, stress);
+    assert_eq!(s.plastic_strain, p.eps_p);
+    assert_eq!(s.damage, p.damage);
+    assert_eq!(s.h, p.h);
+    let vol: Vec<f64> = p.mass.iter().zip(&p.rho).map(|(m, r)| m / r).collect();
+    assert_eq!(s.volume, vol);
+    assert_eq!(s.id, p.id);
+    assert!(s.active.iter().all(|&a| a == 1));
+    assert_eq!(s.indenter_centre, run.sphere().centre);
+    assert_eq!(s.indenter_force, run.sim.tool_forces[0]);
+    let xdmf = std::fs::read_to_string(dir.join(snapshot::XDMF_NAME)).unwrap();
+    assert!(xdmf.contains("particles_0000.h5:/particles/positions"));
+    assert!(xdmf.contains(&format!("NumberOfElements=\"{}\"", p.len())));
+    assert!(xdmf.trim_end().ends_with("</Xdmf>"));
+}
+
+#[test]
+fn damaged_checkpoints_are_errors() {
+    let (case, text) = tiny_case();
+    let run = ScratchRun::new(&case).unwrap();
+    let dir = scratch_dir("damaged-checkpoints");
+    let outputs = RunOutputs::start(&dir, &run, &text).unwrap();
+    let good = dir.join("checkpoint.h5");
+    checkpoint::write(&good, &run, &outputs, 0.0).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    // truncated at several lengths, garbage, a snapshot instead of a checkpoint, no file
+    for cut in [0, 8, 512, bytes.len() / 3, bytes.len() - 1] {
+        let p = dir.join(format!("cut_{cut}.h5"));
+        std::fs::write(&p, &bytes[..cut]).unwrap();
+        match checkpoint::read(&p) {
+            Err(CheckpointError::Read(msg)) => assert!(msg.contains("cut_"), "{msg}"),
+            Err(e) => panic!("cut at {cut}: unexpected error kind: {e}"),
+            Ok(_) => panic!("cut at {cut}: a truncated checkpoint was accepted"),
+        }
+    }
+    let garbage = dir.join("garbage.h5");
+    std::fs::write(&garbage, b"not an hdf5 file at all").unwrap();
+    assert!(matches!(
+        checkpoint::read(&garbage),
+        Err(CheckpointError::Read(_))
+    ));
+    let snap = dir.join("particles_0000.h5");
+    assert!(matches!(
+        checkpoint::read(&snap),
+        Err(CheckpointError::Read(m)) if m.contains("not an fvpm checkpoint")
+    ));
+    assert!(matches!(
+        checkpoint::read(&dir.join("missing.h5")),
+        Err(CheckpointError::Read(_))
+    ));
+    // the good one still reads
+    assert!(checkpoint::read(&good).is_ok());
+}
