@@ -13,6 +13,9 @@
 #    installed into that venv; then `python -m pytest crates/fvpm-py/tests` runs there, and
 #    `mypy.stubtest` checks the .pyi stubs against the compiled module.
 #
+# The HDF5 library is built from source by cargo (hdf5-metno-src) and needs cmake >= 3.18:
+# if none is on PATH, cmake is installed from PyPI into target/cmake-venv first.
+#
 # Environment: PYTHON picks the interpreter that creates the venv (default python3).
 set -euo pipefail
 
@@ -24,6 +27,14 @@ section() {
 }
 
 START=$SECONDS
+
+if ! cmake --version >/dev/null 2>&1; then
+    section "cmake (for the HDF5 build) from PyPI into target/cmake-venv"
+    "${PYTHON:-python3}" -m venv "$ROOT/target/cmake-venv"
+    "$ROOT/target/cmake-venv/bin/python" -m pip install --quiet --disable-pip-version-check "cmake>=3.18,<5"
+    export PATH="$ROOT/target/cmake-venv/bin:$PATH"
+fi
+cmake --version | head -1
 
 section "Rust: cargo test --workspace"
 cargo test --workspace
@@ -39,8 +50,9 @@ else
     echo "created $VENV"
 fi
 "$VPY" -m pip install --quiet --disable-pip-version-check \
-    "maturin>=1.16,<2" "numpy>=1.26,<3" "pytest>=8,<10" "mypy>=1.10,<3"
-"$VPY" -m pip --disable-pip-version-check list 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy) '
+    "maturin>=1.16,<2" "numpy>=1.26,<3" "pytest>=8,<10" "mypy>=1.10,<3" \
+    "h5py>=3.10,<4" "meshio>=5.3,<6"
+"$VPY" -m pip --disable-pip-version-check list 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|h5py|meshio) '
 
 section "Python: build and install the fvpm wheel (maturin)"
 WHEELS="$ROOT/target/py-test-wheels"
@@ -71,6 +83,11 @@ print(f"fvpm {fvpm.__version__} from {where}")
 EOF
 
 section "Python: pytest crates/fvpm-py/tests"
+# the independent readers must be there (the HDF5 tests skip without them elsewhere)
+"$VPY" -c 'import h5py, meshio; print(f"h5py {h5py.__version__}, meshio {meshio.__version__}")'
+# the CLI built by `cargo test` above, for the test that reads a CLI time series
+cargo build --quiet -p fvpm-cli --bin fvpm
+export FVPM_BIN="$ROOT/target/debug/fvpm"
 "$VPY" -m pytest crates/fvpm-py/tests -q -p no:cacheprovider
 
 section "Python: type stubs (mypy.stubtest fvpm)"

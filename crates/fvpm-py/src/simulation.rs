@@ -12,27 +12,40 @@
 //! last completed step). Another Python thread that touches the object meanwhile gets
 //! pyo3's `RuntimeError` ("already mutably borrowed") instead of a data race.
 //!
-//! Arrays: every array property returns a fresh read-only numpy copy of the current state
-//! (one copy per access, O(N); a step costs far more). Zero-copy views were rejected:
-//! `Simulation::step` restores a cloned backup of the particles after an instability, which
-//! frees the buffers a view would point into, and a view would change under the caller
-//! at the next step.
+//! Arrays: the state properties (positions, velocities, stress, plastic_strain, damage,
+//! volumes, active, ids) are read-only numpy *views* of buffers that the `Simulation` object
+//! owns: reading a property copies nothing, every view of one property shares one buffer,
+//! and each view keeps the `Simulation` alive (it is the view's `base`). The buffers are
+//! refreshed in place when `step`/`run` return (also after an error or Ctrl-C), one O(N)
+//! fill per property that has been read at least once — never per step inside `run`. So a
+//! view always shows the state of the last completed call; take `.copy()` to keep a
+//! state. The solver's own vectors are not exposed: `Simulation::step` replaces them with a
+//! cloned backup after an instability (a view into them would then point at freed memory)
+//! and writes them while the GIL is released (a reader would see a half-updated step).
+//! The buffers are allocated once (N never changes) and only written with the GIL held;
+//! numpy code that releases the GIL while another thread steps the same simulation may see
+//! a mix of two states, as with any numpy array shared with a writer.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fvpm_core::case::{self, Case};
+use fvpm_core::checkpoint::{self, CheckpointError};
 use fvpm_core::contact::{Motion, Sphere, Tool};
 use fvpm_core::io;
+use fvpm_core::output::RunOutputs;
 use fvpm_core::scratch::ScratchRun;
+use fvpm_core::snapshot::{self, Series};
 use fvpm_core::solver::SolverError;
-use numpy::ndarray::Array2;
+use std::sync::Mutex;
+
+use numpy::ndarray::{Array2, ArrayView1, ArrayView2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
-use crate::{as_f64_array, panic_message, rows_to_array, shape_text, BindingError};
+use crate::{as_f64_array, panic_message, shape_text, BindingError};
 
 /// Largest number of steps run without the GIL before signals are checked.
 const CHUNK_STEPS: u64 = 50;
@@ -266,6 +279,117 @@ pub(crate) struct PySimulation {
     error: Option<String>,
     /// Set after a panic of the core: the state may be inconsistent.
     broken: Option<String>,
+    /// Buffers behind the read-only numpy views (see the module documentation).
+    views: Mutex<Views>,
+}
+
+/// The float properties served as views, with their number of columns.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Field {
+    Positions,
+    Velocities,
+    Stress,
+    PlasticStrain,
+    Damage,
+    Volumes,
+}
+
+const FIELDS: [Field; 6] = [
+    Field::Positions,
+    Field::Velocities,
+    Field::Stress,
+    Field::PlasticStrain,
+    Field::Damage,
+    Field::Volumes,
+];
+
+impl Field {
+    fn columns(self) -> usize {
+        match self {
+            Field::Positions | Field::Velocities => 3,
+            Field::Stress => 6,
+            _ => 1,
+        }
+    }
+
+    /// Write the current values of this field into `out` (N × columns, row-major).
+    fn fill(self, run: &ScratchRun, out: &mut [f64]) {
+        let p = &run.sim.particles;
+        match self {
+            Field::Positions => out.copy_from_slice(p.x.as_flattened()),
+            Field::Velocities => out.copy_from_slice(p.v.as_flattened()),
+            Field::Stress => {
+                for (i, row) in out.chunks_exact_mut(6).enumerate() {
+                    row.copy_from_slice(&p.stress(i));
+                }
+            }
+            Field::PlasticStrain => out.copy_from_slice(&p.eps_p),
+            Field::Damage => out.copy_from_slice(&p.damage),
+            Field::Volumes => {
+                for ((o, m), r) in out.iter_mut().zip(&p.mass).zip(&p.rho) {
+                    *o = m / r;
+                }
+            }
+        }
+    }
+}
+
+/// Buffers behind the views, allocated on first read and never reallocated (their length
+/// is fixed by N), so the views' data pointers stay valid for the object's lifetime.
+#[derive(Default)]
+struct Views {
+    floats: [Option<Box<[f64]>>; 6],
+    active: Option<Box<[bool]>>,
+    ids: Option<Box<[u64]>>,
+}
+
+impl Views {
+    /// Refill every allocated buffer from the run's state (with the GIL held).
+    fn refresh(&mut self, run: &ScratchRun) {
+        for (k, f) in FIELDS.iter().enumerate() {
+            if let Some(buf) = self.floats[k].as_deref_mut() {
+                f.fill(run, buf);
+            }
+        }
+        if let Some(buf) = self.active.as_deref_mut() {
+            buf.copy_from_slice(&run.sim.particles.active);
+        }
+    }
+}
+
+/// A read-only view of one float buffer, with `owner` (the Simulation) as its base.
+fn float_view<'py>(
+    slf: &Bound<'py, PySimulation>,
+    field: Field,
+) -> Result<Bound<'py, PyAny>, BindingError> {
+    let this = slf
+        .try_borrow()
+        .map_err(|e| BindingError::Python(e.into()))?;
+    let n = this.run.sim.particles.len();
+    let cols = field.columns();
+    let k = FIELDS.iter().position(|f| *f == field).unwrap_or(0);
+    let mut views = this
+        .views
+        .lock()
+        .map_err(|_| BindingError::Internal("the view buffers are poisoned".into()))?;
+    let buf = views.floats[k].get_or_insert_with(|| {
+        let mut b = vec![0.0; n * cols].into_boxed_slice();
+        field.fill(&this.run, &mut b);
+        b
+    });
+    let owner = slf.clone().into_any();
+    // SAFETY: the buffer belongs to the Simulation object, which the view keeps alive as
+    // its base; it is never reallocated or dropped before the object (its length is fixed)
+    // and is only written by `Views::refresh` with the GIL held.
+    let arr = if cols == 1 {
+        let v = ArrayView1::from(&buf[..]);
+        unsafe { PyArray1::borrow_from_array(&v, owner) }.into_any()
+    } else {
+        let v = ArrayView2::from_shape((n, cols), &buf[..])
+            .map_err(|e| BindingError::Internal(format!("cannot shape a view: {e}")))?;
+        unsafe { PyArray2::borrow_from_array(&v, owner) }.into_any()
+    };
+    read_only(arr)
 }
 
 impl PySimulation {
@@ -290,6 +414,7 @@ impl PySimulation {
             wall: t0.elapsed().as_secs_f64(),
             error: None,
             broken: None,
+            views: Mutex::new(Views::default()),
         })
     }
 
@@ -303,7 +428,19 @@ impl PySimulation {
     }
 
     /// Advances towards `goal` in GIL-free chunks; returns the number of steps taken.
+    /// [`Self::advance_inner`], then the views are refreshed to the state reached (also
+    /// after an instability or an interrupt; not after an internal error).
     fn advance(&mut self, py: Python<'_>, goal: Goal) -> Result<u64, BindingError> {
+        let r = self.advance_inner(py, goal);
+        if self.broken.is_none() {
+            if let Ok(v) = self.views.get_mut() {
+                v.refresh(&self.run);
+            }
+        }
+        r
+    }
+
+    fn advance_inner(&mut self, py: Python<'_>, goal: Goal) -> Result<u64, BindingError> {
         self.usable()?;
         let mut taken = 0;
         loop {
@@ -487,60 +624,83 @@ impl PySimulation {
         &self.text
     }
 
-    /// Positions x_i (m), shape (N, 3), float64; a read-only copy.
+    /// Positions x_i (m), shape (N, 3), float64; a read-only view, refreshed by step/run.
     #[getter]
-    fn positions<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
-        read_only(rows_to_array(py, &self.run.sim.particles.x, |v| v)?)
+    fn positions<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Positions)
     }
 
-    /// Velocities v_i (m/s), shape (N, 3), float64; a read-only copy.
+    /// Velocities v_i (m/s), shape (N, 3), float64; a read-only view, refreshed by step/run.
     #[getter]
-    fn velocities<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
-        read_only(rows_to_array(py, &self.run.sim.particles.v, |v| v)?)
+    fn velocities<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Velocities)
     }
 
     /// Cauchy stresses σ_i = s_i − p_i I (Pa), shape (N, 6), float64, components
-    /// xx, yy, zz, xy, yz, zx; a read-only copy.
+    /// xx, yy, zz, xy, yz, zx; a read-only view, refreshed by step/run.
     #[getter]
-    fn stress<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
-        let p = &self.run.sim.particles;
-        let rows: Vec<[f64; 6]> = (0..p.len()).map(|i| p.stress(i)).collect();
-        read_only(rows_to_array(py, &rows, |v| v)?)
+    fn stress<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Stress)
     }
 
-    /// Equivalent plastic strains, shape (N,), float64; a read-only copy.
+    /// Equivalent plastic strains, shape (N,), float64; a read-only view, refreshed by
+    /// step/run.
     #[getter]
-    fn plastic_strain<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
-        read_only(PyArray1::from_slice(py, &self.run.sim.particles.eps_p))
+    fn plastic_strain<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::PlasticStrain)
     }
 
-    /// Johnson–Cook damage D (failure at 1), shape (N,), float64; a read-only copy.
+    /// Johnson–Cook damage D (failure at 1), shape (N,), float64; a read-only view,
+    /// refreshed by step/run.
     #[getter]
-    fn damage<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
-        read_only(PyArray1::from_slice(py, &self.run.sim.particles.damage))
+    fn damage<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Damage)
     }
 
-    /// Particle volumes m_i/ρ_i (m³), shape (N,), float64; a read-only copy.
+    /// Particle volumes m_i/ρ_i (m³), shape (N,), float64; a read-only view, refreshed by
+    /// step/run.
     #[getter]
-    fn volumes<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>, BindingError> {
-        let p = &self.run.sim.particles;
-        let v: Vec<f64> = p.mass.iter().zip(&p.rho).map(|(m, r)| m / r).collect();
-        read_only(v.into_pyarray(py))
+    fn volumes<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Volumes)
     }
 
-    /// False for deleted particles, shape (N,), bool; a read-only copy.
+    /// False for deleted particles, shape (N,), bool; a read-only view, refreshed by
+    /// step/run.
     #[getter]
-    fn active<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<bool>>, BindingError> {
-        read_only(PyArray1::from_slice(py, &self.run.sim.particles.active))
+    fn active<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        let this = slf
+            .try_borrow()
+            .map_err(|e| BindingError::Python(e.into()))?;
+        let mut views = this
+            .views
+            .lock()
+            .map_err(|_| BindingError::Internal("the view buffers are poisoned".into()))?;
+        let buf = views
+            .active
+            .get_or_insert_with(|| this.run.sim.particles.active.clone().into_boxed_slice());
+        let v = ArrayView1::from(&buf[..]);
+        // SAFETY: as in `float_view`: the buffer lives, unmoved, as long as the object
+        let arr = unsafe { PyArray1::borrow_from_array(&v, slf.clone().into_any()) };
+        read_only(arr.into_any())
     }
 
-    /// Stable particle identifiers, shape (N,), uint64; a read-only copy.
+    /// Stable particle identifiers, shape (N,), uint64; a read-only view (ids never change).
     #[getter]
-    fn ids<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<u64>>, BindingError> {
-        read_only(PyArray1::from_slice(py, &self.run.sim.particles.id))
+    fn ids<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        let this = slf
+            .try_borrow()
+            .map_err(|e| BindingError::Python(e.into()))?;
+        let mut views = this
+            .views
+            .lock()
+            .map_err(|_| BindingError::Internal("the view buffers are poisoned".into()))?;
+        let buf = views
+            .ids
+            .get_or_insert_with(|| this.run.sim.particles.id.clone().into_boxed_slice());
+        let v = ArrayView1::from(&buf[..]);
+        // SAFETY: as in `float_view`: the buffer lives, unmoved, as long as the object
+        let arr = unsafe { PyArray1::borrow_from_array(&v, slf.clone().into_any()) };
+        read_only(arr.into_any())
     }
 
     /// The indenter now: a snapshot (an `Indenter`) of its centre, velocity, the force of
@@ -643,8 +803,9 @@ impl PySimulation {
     }
 
     /// Write the CLI's result files into `dir` (created if needed): forces.csv,
-    /// summary.json, topography.csv, profile.csv, topography.png, particles_final.vtk and
-    /// case.toml (the effective case). Returns the summary as a dict (NaN as None).
+    /// summary.json, topography.csv, profile.csv, topography.png, case.toml (the effective
+    /// case) and the current state as an HDF5 snapshot particles_0000.h5 with its XDMF
+    /// sidecar particles.xdmf. Returns the summary as a dict (NaN as None).
     ///
     /// Raises:
     ///     OSError: a folder or file cannot be written.
@@ -660,6 +821,102 @@ impl PySimulation {
             })
             .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))??;
         Ok(py.import("json")?.call_method1("loads", (json,))?)
+    }
+
+    /// Write the current state as one HDF5 snapshot file at `path` (the layout of the
+    /// CLI's particles_NNNN.h5: /particles/positions, velocities, stress, plastic_strain,
+    /// damage, h, volume, id, active, ..., /indenter/centre, radius, velocity, force, load;
+    /// units as attributes; the case text and time as file attributes). Written atomically.
+    ///
+    /// Raises:
+    ///     OSError: the file cannot be written.
+    fn save_snapshot(&self, py: Python<'_>, path: PathBuf) -> Result<(), BindingError> {
+        self.usable()?;
+        let (run, text) = (&self.run, self.text.as_str());
+        py.detach(|| {
+            catch_unwind(AssertUnwindSafe(|| {
+                snapshot::write_snapshot(&path, run, text)
+            }))
+        })
+        .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
+        .map_err(|source| BindingError::Io {
+            path: path.clone(),
+            source,
+        })
+    }
+
+    /// Write a checkpoint of the whole state at `path` (HDF5, written atomically), from
+    /// which `Simulation.from_checkpoint(path)` or the CLI's `fvpm resume path` continue
+    /// bit for bit. The CLI then writes its outputs next to the checkpoint, with the next
+    /// snapshot and checkpoint due at the next multiple of the case's intervals.
+    ///
+    /// Raises:
+    ///     OSError: the file cannot be written.
+    fn save_checkpoint(&self, py: Python<'_>, path: PathBuf) -> Result<(), BindingError> {
+        self.usable()?;
+        let run = &self.run;
+        let o = &run.case.output;
+        let next = |interval: f64| {
+            if interval > 0.0 {
+                ((run.sim.time / interval).floor() + 1.0) * interval
+            } else {
+                f64::INFINITY
+            }
+        };
+        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let outputs = RunOutputs {
+            dir: dir.clone(),
+            case_text: self.text.clone(),
+            series: Series::new(&dir),
+            next_snapshot: next(o.snapshot_interval),
+            next_checkpoint: next(o.checkpoint_interval),
+            wall_before: 0.0,
+        };
+        let wall = self.wall;
+        py.detach(|| {
+            catch_unwind(AssertUnwindSafe(|| {
+                checkpoint::write(&path, run, &outputs, wall)
+            }))
+        })
+        .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
+        .map_err(|source| BindingError::Io {
+            path: path.clone(),
+            source,
+        })
+    }
+
+    /// Continue a simulation from a checkpoint written by `save_checkpoint` or by the CLI
+    /// (`output.checkpoint_interval`): the state, the force rows and the case are those
+    /// of the checkpoint, and stepping on gives bit-identical results to the run that
+    /// wrote it.
+    ///
+    /// Raises:
+    ///     FileNotFoundError: no such file.
+    ///     FvpmInputError (a ValueError): not a readable fvpm checkpoint, or its case is bad.
+    #[staticmethod]
+    fn from_checkpoint(py: Python<'_>, path: PathBuf) -> Result<Self, BindingError> {
+        // a missing or unreadable file is an OSError with its errno (FileNotFoundError, ...)
+        if let Err(source) = std::fs::File::open(&path) {
+            return Err(BindingError::Io { path, source });
+        }
+        let t0 = Instant::now();
+        let read = py
+            .detach(|| catch_unwind(AssertUnwindSafe(|| checkpoint::read(&path))))
+            .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?;
+        let resumed = match read {
+            Ok(r) => r,
+            Err(CheckpointError::Case(e)) => return Err(BindingError::Case(e)),
+            Err(e) => return Err(BindingError::Value(e.to_string())),
+        };
+        Ok(PySimulation {
+            run: resumed.run,
+            source: path.display().to_string(),
+            text: resumed.outputs.case_text,
+            wall: resumed.outputs.wall_before + t0.elapsed().as_secs_f64(),
+            error: None,
+            broken: None,
+            views: Mutex::new(Views::default()),
+        })
     }
 
     fn __repr__(&self) -> String {

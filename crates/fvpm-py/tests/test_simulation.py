@@ -280,15 +280,38 @@ def test_arrays_shapes_dtypes_read_only() -> None:
     assert np.all(np.isfinite(sim.positions))
 
 
-def test_arrays_are_snapshots() -> None:
-    """A property returns a copy: it does not change when the simulation steps on."""
+def test_arrays_are_views_refreshed_by_step() -> None:
+    """A property is a read-only view of the Simulation's buffer: reading copies nothing,
+    all reads share one buffer, and step/run refresh it in place."""
     sim = coarse()
-    v0 = sim.velocities
     x0 = sim.positions
-    sim.step(5)  # the indenter touches the surface from t = 0
+    v0 = sim.velocities
+    kept = x0.copy()
+    assert x0.base is sim or x0.base.base is sim  # the view keeps the simulation alive
+    assert np.shares_memory(x0, sim.positions)
     assert np.all(v0 == 0.0)
-    assert np.any(sim.velocities != 0.0)
-    assert np.any(sim.positions != x0)
+    sim.step(5)  # the indenter touches the surface from t = 0
+    assert np.any(v0 != 0.0)  # refreshed in place
+    assert np.any(x0 != kept)
+    np.testing.assert_array_equal(x0, sim.positions)
+    for name in ("stress", "plastic_strain", "damage", "volumes", "active", "ids"):
+        a = getattr(sim, name)
+        assert np.shares_memory(a, getattr(sim, name)), name
+    assert not x0.flags.writeable
+    with pytest.raises(ValueError):
+        x0.flags.writeable = True
+
+
+def test_a_view_outlives_its_name() -> None:
+    import gc
+
+    sim = coarse()
+    sim.step(3)
+    x = sim.positions
+    kept = x.copy()
+    del sim
+    gc.collect()
+    np.testing.assert_array_equal(x, kept)  # the buffer lives as long as a view does
 
 
 def test_stress_is_cauchy(finished: fvpm.Simulation) -> None:
@@ -489,7 +512,8 @@ def test_save_writes_parseable_files(finished: fvpm.Simulation, tmp_path: Path) 
         "topography.csv",
         "profile.csv",
         "topography.png",
-        "particles_final.vtk",
+        "particles_0000.h5",
+        "particles.xdmf",
         "case.toml",
     ):
         assert (out / name).is_file(), name
@@ -522,10 +546,8 @@ def test_save_writes_parseable_files(finished: fvpm.Simulation, tmp_path: Path) 
     assert topo[0] == ["x_m", "y_m", "z_m"]
     assert len(topo) > 10 and all(len(r) == 3 for r in topo[1:])
 
-    vtk = (out / "particles_final.vtk").read_text().splitlines()
-    assert vtk[0].startswith("# vtk DataFile")
-    points = next(line for line in vtk if line.startswith("POINTS"))
-    assert int(points.split()[1]) == int(np.sum(finished.active))
+    assert (out / "particles_0000.h5").read_bytes().startswith(b"\x89HDF\r\n\x1a\n")
+    assert "particles_0000.h5:/particles/positions" in (out / "particles.xdmf").read_text()
 
     assert tomllib.loads((out / "case.toml").read_text()) == tomllib.loads(finished.case_text)
 

@@ -5,7 +5,8 @@ over it (the native module ``fvpm._fvpm``).
 
 - :class:`Simulation` -- a scratch test (rigid sphere sliding on an elasto-plastic
   specimen) built from a case file or dict, stepped from Python with the GIL released;
-  its state as read-only numpy arrays, its results written like the ``fvpm`` CLI's.
+  its state as read-only numpy views, its results, HDF5 snapshots and checkpoints
+  written like the ``fvpm`` CLI's.
 - :class:`Indenter` -- a snapshot of the indenter (``Simulation.indenter``).
 - :func:`box_geometry` -- exact particle volumes, interaction vectors and free-surface
   vectors of a cloud of boxes, as numpy arrays (a :class:`PairGeometry`).

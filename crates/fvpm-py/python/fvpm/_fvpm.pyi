@@ -114,8 +114,11 @@ class Simulation:
     between chunks of steps), read its state through the properties, steer the indenter
     with :meth:`set_indenter`, and write the CLI's outputs with :meth:`save`.
 
-    Array properties return a fresh read-only numpy copy of the current state at each
-    access (N slots: deleted particles keep theirs, with ``active`` False).
+    Array properties are read-only numpy views of buffers owned by the Simulation (N
+    slots: deleted particles keep theirs, with ``active`` False). Reading one copies
+    nothing; every view of a property shares one buffer, which :meth:`step` and :meth:`run`
+    refresh in place when they return, so a view always shows the state of the last
+    completed call (take ``.copy()`` to keep one). A view keeps the Simulation alive.
     """
 
     def __new__(
@@ -175,28 +178,28 @@ class Simulation:
         """The effective case (TOML text, after overrides)."""
     @property
     def positions(self) -> npt.NDArray[np.float64]:
-        """Positions (m), shape (N, 3), read-only copy."""
+        """Positions (m), shape (N, 3), read-only view refreshed by step/run."""
     @property
     def velocities(self) -> npt.NDArray[np.float64]:
-        """Velocities (m/s), shape (N, 3), read-only copy."""
+        """Velocities (m/s), shape (N, 3), read-only view refreshed by step/run."""
     @property
     def stress(self) -> npt.NDArray[np.float64]:
-        """Cauchy stress s - p I (Pa), shape (N, 6): xx, yy, zz, xy, yz, zx; read-only copy."""
+        """Cauchy stress s - p I (Pa), shape (N, 6): xx, yy, zz, xy, yz, zx; read-only view."""
     @property
     def plastic_strain(self) -> npt.NDArray[np.float64]:
-        """Equivalent plastic strain, shape (N,), read-only copy."""
+        """Equivalent plastic strain, shape (N,), read-only view."""
     @property
     def damage(self) -> npt.NDArray[np.float64]:
-        """Johnson-Cook damage (failure at 1), shape (N,), read-only copy."""
+        """Johnson-Cook damage (failure at 1), shape (N,), read-only view."""
     @property
     def volumes(self) -> npt.NDArray[np.float64]:
-        """Volumes m/rho (m^3), shape (N,), read-only copy."""
+        """Volumes m/rho (m^3), shape (N,), read-only view."""
     @property
     def active(self) -> npt.NDArray[np.bool_]:
-        """False for deleted particles, shape (N,), read-only copy."""
+        """False for deleted particles, shape (N,), read-only view."""
     @property
     def ids(self) -> npt.NDArray[np.uint64]:
-        """Stable particle identifiers, shape (N,), uint64, read-only copy."""
+        """Stable particle identifiers, shape (N,), uint64, read-only view."""
     @property
     def indenter(self) -> Indenter:
         """A snapshot of the indenter now."""
@@ -218,9 +221,31 @@ class Simulation:
         """Recorded force rows, shape (M, 7): t, x, y, z, L, F, lateral (SI)."""
     def save(self, dir: str | os.PathLike[str]) -> dict[str, Any]:
         """Write forces.csv, summary.json, topography.csv, profile.csv, topography.png,
-        particles_final.vtk and case.toml into dir (created); returns the summary.
+        case.toml and the state as particles_0000.h5 + particles.xdmf into dir (created);
+        returns the summary.
 
         Raises:
             OSError: a folder or file cannot be written.
+        """
+    def save_snapshot(self, path: str | os.PathLike[str]) -> None:
+        """Write the state as one HDF5 snapshot file (the CLI's particles_NNNN.h5 layout).
+
+        Raises:
+            OSError: the file cannot be written.
+        """
+    def save_checkpoint(self, path: str | os.PathLike[str]) -> None:
+        """Write a checkpoint (HDF5) from which from_checkpoint or ``fvpm resume``
+        continue bit for bit.
+
+        Raises:
+            OSError: the file cannot be written.
+        """
+    @staticmethod
+    def from_checkpoint(path: str | os.PathLike[str]) -> Simulation:
+        """Continue a simulation from a checkpoint (save_checkpoint or the CLI's).
+
+        Raises:
+            FileNotFoundError: no such file.
+            FvpmInputError: (a ValueError) not a readable fvpm checkpoint, or a bad case.
         """
     def __repr__(self) -> str: ...
