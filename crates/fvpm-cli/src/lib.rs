@@ -172,6 +172,26 @@ fn check(loaded: &LoadedCase) -> Result<i32> {
         "memory          ~{:.0} MB",
         (n as f64 * 600.0 + run.sim.neighbours().index.len() as f64 * 48.0) / 1e6
     );
+    let o = &run.case.output;
+    let (snap_bytes, ck_bytes) = RunOutputs::size_estimates(n, run.sim.neighbours().index.len());
+    let snapshots = if o.snapshot_interval > 0.0 {
+        (end / o.snapshot_interval).floor() + 2.0
+    } else {
+        2.0
+    };
+    println!(
+        "snapshots       {snapshots:.0} × ~{:.1} MB (particles_NNNN.h5)",
+        snap_bytes as f64 / 1e6
+    );
+    if o.checkpoint_interval > 0.0 {
+        println!(
+            "checkpoints     ~{:.0} writes of ~{:.1} MB (checkpoint.h5, each replacing the last)",
+            (end / o.checkpoint_interval).floor(),
+            ck_bytes as f64 / 1e6
+        );
+    } else {
+        println!("checkpoints     none (output.checkpoint_interval = 0)");
+    }
     println!("set-up          {setup_s:.2} s");
     println!(
         "expected run    ~{:.0} s ({:.2} ms per step on {} threads)",

@@ -35,11 +35,18 @@ pub struct RunOutputs {
     pub wall_before: f64,
 }
 
-fn first_due(interval: f64) -> f64 {
-    if interval > 0.0 {
-        interval
+/// The first multiple of `interval` after `t` (∞ for interval 0). When the interval is
+/// below the resolution of `t`, `t` itself: the output is then due at every step, and no
+/// loop ever stalls on a sum that does not grow.
+pub fn next_due(t: f64, interval: f64) -> f64 {
+    if !(interval > 0.0) {
+        return f64::INFINITY;
+    }
+    let next = ((t / interval).floor() + 1.0) * interval;
+    if next > t {
+        next
     } else {
-        f64::INFINITY
+        t + interval
     }
 }
 
@@ -53,8 +60,8 @@ impl RunOutputs {
             dir: dir.to_path_buf(),
             case_text: case_text.to_string(),
             series: Series::new(dir),
-            next_snapshot: first_due(run.case.output.snapshot_interval),
-            next_checkpoint: first_due(run.case.output.checkpoint_interval),
+            next_snapshot: next_due(run.sim.time, run.case.output.snapshot_interval),
+            next_checkpoint: next_due(run.sim.time, run.case.output.checkpoint_interval),
             wall_before: 0.0,
         };
         out.series.write(run, case_text)?;
@@ -69,14 +76,10 @@ impl RunOutputs {
         let t = run.sim.time;
         if t >= self.next_snapshot {
             self.series.write(run, &self.case_text)?;
-            while self.next_snapshot <= t {
-                self.next_snapshot += o.snapshot_interval;
-            }
+            self.next_snapshot = next_due(t, o.snapshot_interval);
         }
         if t >= self.next_checkpoint {
-            while self.next_checkpoint <= t {
-                self.next_checkpoint += o.checkpoint_interval;
-            }
+            self.next_checkpoint = next_due(t, o.checkpoint_interval);
             checkpoint::write(&self.dir.join(CHECKPOINT_NAME), run, self, wall)?;
             return Ok(true);
         }
@@ -99,6 +102,17 @@ impl RunOutputs {
             error,
             Some(&mut self.series),
         )
+    }
+
+    /// Estimated bytes of one snapshot and of one checkpoint of a simulation with `n`
+    /// particle slots and `entries` neighbour-list entries (for `fvpm check`).
+    pub fn size_estimates(n: usize, entries: usize) -> (u64, u64) {
+        // per particle: 18 f64 (positions, velocities, stress, 6 scalars), id, topology, active
+        let snapshot = n as u64 * (18 * 8 + 8 + 8 + 1) + 16_384;
+        // per particle: 51 f64 and 28 bytes of integers; per entry: index, reverse, Γ,
+        // moment, β
+        let checkpoint = n as u64 * (51 * 8 + 28) + entries as u64 * (4 + 4 + 24 + 8 + 24) + 65_536;
+        (snapshot, checkpoint)
     }
 
     /// Move the outputs of a resumed run to `dir`: the snapshots written before the
@@ -132,5 +146,27 @@ impl RunOutputs {
         self.dir = dir.to_path_buf();
         self.series.dir = dir.to_path_buf();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_due;
+
+    #[test]
+    fn next_due_is_the_next_multiple_and_never_stalls() {
+        assert_eq!(next_due(0.0, 0.0), f64::INFINITY);
+        assert_eq!(next_due(1.0, -1.0), f64::INFINITY);
+        assert_eq!(next_due(1.0, f64::NAN), f64::INFINITY);
+        assert_eq!(next_due(0.0, 0.25), 0.25);
+        assert_eq!(next_due(0.3, 0.25), 0.5);
+        assert_eq!(next_due(0.5, 0.25), 0.75);
+        // an interval below the resolution of t: due at once, not an endless sum
+        let t = 1.0e-6;
+        assert!(next_due(t, 1e-300) >= t);
+        for t in [1e-9, 3.3e-7, 2.2999999e-6] {
+            let n = next_due(t, 2e-8);
+            assert!(n > t && n <= t + 2e-8 * (1.0 + 1e-9), "{t} -> {n}");
+        }
     }
 }

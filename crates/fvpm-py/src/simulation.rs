@@ -34,7 +34,7 @@ use fvpm_core::case::{self, Case};
 use fvpm_core::checkpoint::{self, CheckpointError};
 use fvpm_core::contact::{Motion, Sphere, Tool};
 use fvpm_core::io;
-use fvpm_core::output::RunOutputs;
+use fvpm_core::output::{next_due, RunOutputs};
 use fvpm_core::scratch::ScratchRun;
 use fvpm_core::snapshot::{self, Series};
 use fvpm_core::solver::SolverError;
@@ -856,13 +856,7 @@ impl PySimulation {
         self.usable()?;
         let run = &self.run;
         let o = &run.case.output;
-        let next = |interval: f64| {
-            if interval > 0.0 {
-                ((run.sim.time / interval).floor() + 1.0) * interval
-            } else {
-                f64::INFINITY
-            }
-        };
+        let next = |interval: f64| next_due(run.sim.time, interval);
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let outputs = RunOutputs {
             dir: dir.clone(),
