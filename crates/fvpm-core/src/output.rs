@@ -39,7 +39,7 @@ pub struct RunOutputs {
 /// below the resolution of `t`, `t` itself: the output is then due at every step, and no
 /// loop ever stalls on a sum that does not grow.
 pub fn next_due(t: f64, interval: f64) -> f64 {
-    if !(interval > 0.0) {
+    if interval.is_nan() || interval <= 0.0 {
         return f64::INFINITY;
     }
     let next = ((t / interval).floor() + 1.0) * interval;
