@@ -272,6 +272,9 @@ fn drive(
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
+        // a resumed run starts part-way: its rate and ETA count from here
+        b.set_position((run.sim.time / end * 1000.0) as u64);
+        b.reset_eta();
         Some(b)
     } else {
         None

@@ -75,11 +75,11 @@ fn run_ok(args: &[String], out: &Path, threads: Option<usize>) {
     );
 }
 
-fn resume_ok(checkpoint: &Path, out: &Path) {
+fn resume_ok(checkpoint: &Path, out: &Path, threads: Option<usize>) {
     run_ok(
         &["resume".to_string(), checkpoint.display().to_string()],
         out,
-        None,
+        threads,
     );
 }
 
@@ -152,9 +152,10 @@ fn resume_ends_where_the_uninterrupted_run_ends() {
     let whole = fresh_dir("resume-whole");
     run_ok(&run_args(&sets), &whole, None);
     let ck = whole.join("checkpoint.h5");
-    // the last checkpoint (t ≈ 2e-6 s of 2.3e-6 s) is kept: resume it elsewhere
+    // the last checkpoint (t ≈ 2e-6 s of 2.3e-6 s) is kept: resume it elsewhere, on one
+    // thread (the run had all cores)
     let again = fresh_dir("resume-again");
-    resume_ok(&ck, &again);
+    resume_ok(&ck, &again, Some(1));
     assert_eq!(
         read(&whole.join("forces.csv")),
         read(&again.join("forces.csv"))
@@ -285,7 +286,7 @@ fn a_killed_run_leaves_whole_files_and_resumes() {
             continue;
         }
         if files.contains(&"checkpoint.h5".to_string()) {
-            resume_ok(&dir.join("checkpoint.h5"), &dir);
+            resume_ok(&dir.join("checkpoint.h5"), &dir, None);
             check_whole(&dir);
             assert_eq!(
                 read(&dir.join("forces.csv")),
