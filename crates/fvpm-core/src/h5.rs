@@ -13,7 +13,7 @@ use hdf5_metno as hdf5;
 use hdf5_metno::types::VarLenUnicode;
 use hdf5_metno::H5Type;
 
-pub(crate) use hdf5::{File, Group};
+pub use hdf5::{File, Group};
 
 /// The temporary name used while `path` is being written (same folder, `.tmp` appended).
 pub fn tmp_path(path: &Path) -> PathBuf {

@@ -16,7 +16,7 @@
 //!   restores its complete dynamic state.
 //! - [`contact`], [`scene`], [`scratch`]: rigid tools, the hull specimen, the scratch driver.
 //! - [`case`]: strict TOML cases.
-//! - [`io`]: CSV/JSON/PNG results and atomic writes; [`h5`]: HDF5 plumbing;
+//! - [`io`]: CSV/JSON/PNG results and atomic writes; `h5` (private): HDF5 plumbing;
 //!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar; [`checkpoint`]: checkpoint files;
 //!   [`output`]: the output schedule of a run (snapshots, checkpoints, final results).
 
@@ -26,7 +26,7 @@ pub mod cloud;
 pub mod contact;
 pub mod error;
 pub mod geometry;
-pub mod h5;
+pub(crate) mod h5;
 pub mod io;
 pub mod material;
 pub mod neighbours;
