@@ -276,3 +276,56 @@ fn damaged_checkpoints_are_errors() {
     // the good one still reads
     assert!(checkpoint::read(&good).is_ok());
 }
+
+/// `text` without the Debug field `name: ...` (up to its matching bracket).
+fn strip_field(text: &str, name: &str) -> String {
+    let Some(start) = text.find(&format!("{name}: ")) else {
+        return text.to_string();
+    };
+    let bytes = text.as_bytes();
+    let mut depth = 0usize;
+    let mut end = start;
+    for (k, &b) in bytes.iter().enumerate().skip(start) {
+        match b {
+            b'[' | b'{' | b'(' => depth += 1,
+            b']' | b'}' | b')' => {
+                if depth == 1 {
+                    end = k + 1;
+                    break;
+                }
+                depth = depth.saturating_sub(1);
+            }
+            _ => {}
+        }
+    }
+    format!("{}{}", &text[..start], &text[end..])
+}
+
+#[test]
+fn a_restored_simulation_equals_the_captured_one_field_by_field() {
+    // a guard for the solver's future fields: the restored Simulation prints (Debug, which
+    // writes floats exactly) as the one captured, except for scratch the solver rebuilds
+    // before use (the boxes, recomputed at every geometry update, and the geometry's
+    // own-face scratch). A field added to Simulation but not carried by solver::state
+    // fails here.
+    let (case, _) = tiny_case();
+    let mut first = ScratchRun::new(&case).unwrap();
+    steps(&mut first, 37);
+    let mut second = ScratchRun::new(&case).unwrap();
+    second.sim.restore_state(first.sim.capture_state()).unwrap();
+    let show = |r: &ScratchRun| strip_field(&strip_field(&format!("{:?}", r.sim), "boxes"), "own");
+    let (a, b) = (show(&first), show(&second));
+    if a != b {
+        let k = a
+            .bytes()
+            .zip(b.bytes())
+            .position(|(x, y)| x != y)
+            .unwrap_or(0);
+        let from = k.saturating_sub(120);
+        panic!(
+            "restored simulation differs at byte {k}:\n captured: {}\n restored: {}",
+            &a[from..(k + 80).min(a.len())],
+            &b[from..(k + 80).min(b.len())]
+        );
+    }
+}
