@@ -87,6 +87,16 @@ def test_save_snapshot_reads_back_in_h5py(stepped: fvpm.Simulation, tmp_path: Pa
         check_against(f, stepped)
 
 
+def test_unwritable_paths_are_os_errors(stepped: fvpm.Simulation, tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(OSError):
+        stepped.save_snapshot(blocker / "state.h5")
+    with pytest.raises(OSError):
+        stepped.save_checkpoint(tmp_path / "missing" / "ck.h5")
+    assert not list(tmp_path.glob("**/*.h5"))
+
+
 def test_save_writes_a_series_meshio_and_h5py_agree_on(
     stepped: fvpm.Simulation, tmp_path: Path
 ) -> None:
