@@ -89,9 +89,10 @@ pub fn write(
     outputs: &RunOutputs,
     wall: f64,
 ) -> std::io::Result<()> {
-    let s = run.sim.capture_state();
+    // borrowed, not copied: a checkpoint of a large run does not double its memory
+    let s = run.sim.state_ref();
     let d = run.driver_state();
-    let tools = serde_json::to_string(&s.tools).map_err(std::io::Error::other)?;
+    let tools = serde_json::to_string(s.tools).map_err(std::io::Error::other)?;
     h5::write_atomic(path, |f| {
         h5::attr_str(f, "format", FORMAT)?;
         h5::attr(f, "version", VERSION)?;
@@ -123,33 +124,33 @@ pub fn write(
         let act: Vec<u8> = p.active.iter().map(|&a| u8::from(a)).collect();
         h5::put(&g, "active", &act, &[n], None)?;
         h5::put(&g, "id", &p.id, &[n], None)?;
-        h5::put3(&g, "accel", &s.accel, "m/s^2")?;
-        h5::put3(&g, "contact_force", &s.contact_force, "N")?;
+        h5::put3(&g, "accel", s.accel, "m/s^2")?;
+        h5::put3(&g, "contact_force", s.contact_force, "N")?;
         h5::put(
             &g,
             "velocity_gradient",
-            &flat9(&s.velocity_gradient),
+            &flat9(s.velocity_gradient),
             &[n, 9],
             Some("1/s"),
         )?;
-        h5::put(&g, "correction", &flat9(&s.correction), &[n, 9], Some("1"))?;
+        h5::put(&g, "correction", &flat9(s.correction), &[n, 9], Some("1"))?;
         let nb = &s.neighbours;
         let offsets: Vec<u64> = nb.offsets.iter().map(|&o| o as u64).collect();
         let m = nb.index.len();
         h5::put(&g, "nb_offsets", &offsets, &[offsets.len()], None)?;
         h5::put(&g, "nb_index", &nb.index, &[m], None)?;
         h5::put(&g, "nb_rev", &nb.rev, &[m], None)?;
-        h5::put(&g, "volume", &s.volume, &[n], Some("m^3"))?;
-        h5::put3(&g, "boundary", &s.boundary, "m^2")?;
-        h5::put(&g, "exposed_area", &s.exposed_area, &[n], Some("m^2"))?;
-        h5::put3(&g, "gamma", &s.gamma, "m^2")?;
-        h5::put(&g, "moment", &s.moment, &[m], Some("m^3"))?;
-        h5::put3(&g, "beta", &s.beta, "m^2")?;
-        h5::put(&g, "ell", &s.ell, &[n], Some("m"))?;
-        h5::put3(&g, "x_build", &s.x_build, "m")?;
+        h5::put(&g, "volume", s.volume, &[n], Some("m^3"))?;
+        h5::put3(&g, "boundary", s.boundary, "m^2")?;
+        h5::put(&g, "exposed_area", s.exposed_area, &[n], Some("m^2"))?;
+        h5::put3(&g, "gamma", s.gamma, "m^2")?;
+        h5::put(&g, "moment", s.moment, &[m], Some("m^3"))?;
+        h5::put3(&g, "beta", s.beta, "m^2")?;
+        h5::put(&g, "ell", s.ell, &[n], Some("m"))?;
+        h5::put3(&g, "x_build", s.x_build, "m")?;
         let had: Vec<u8> = s.had_neighbours.iter().map(|&a| u8::from(a)).collect();
         h5::put(&g, "had_neighbours", &had, &[n], None)?;
-        h5::put3(&g, "tool_forces", &s.tool_forces, "N")?;
+        h5::put3(&g, "tool_forces", s.tool_forces, "N")?;
         let e = &s.energies;
         let energies = [
             e.kinetic,

@@ -50,34 +50,99 @@ pub struct SolverState {
     pub neighbour_builds: u64,
 }
 
-impl Simulation {
-    /// Capture the dynamic state (see the module documentation).
-    pub fn capture_state(&self) -> SolverState {
+/// The same state borrowed from the simulation (what a checkpoint writer reads, without
+/// the copy that [`Simulation::capture_state`] makes).
+#[derive(Debug, Clone, Copy)]
+pub struct StateRef<'a> {
+    pub particles: &'a Particles,
+    pub tools: &'a [Tool],
+    pub time: f64,
+    pub step: u64,
+    pub dt: f64,
+    pub energies: Energies,
+    pub removed: Removed,
+    pub tool_forces: &'a [[f64; 3]],
+    pub velocity_gradient: &'a [Mat3],
+    pub correction: &'a [Mat3],
+    pub accel: &'a [[f64; 3]],
+    pub contact_force: &'a [[f64; 3]],
+    pub neighbours: &'a Neighbours,
+    pub volume: &'a [f64],
+    pub boundary: &'a [[f64; 3]],
+    pub exposed_area: &'a [f64],
+    pub gamma: &'a [[f64; 3]],
+    pub moment: &'a [f64],
+    pub beta: &'a [[f64; 3]],
+    pub ell: &'a [f64],
+    pub x_build: &'a [[f64; 3]],
+    pub had_neighbours: &'a [bool],
+    pub neighbour_builds: u64,
+}
+
+impl StateRef<'_> {
+    /// An owned copy.
+    pub fn to_owned(&self) -> SolverState {
         SolverState {
             particles: self.particles.clone(),
-            tools: self.tools.clone(),
+            tools: self.tools.to_vec(),
             time: self.time,
             step: self.step,
             dt: self.dt,
             energies: self.energies,
             removed: self.removed,
-            tool_forces: self.tool_forces.clone(),
-            velocity_gradient: self.velocity_gradient.clone(),
-            correction: self.correction.clone(),
-            accel: self.accel.clone(),
-            contact_force: self.contact_force.clone(),
-            neighbours: self.nb.clone(),
-            volume: self.geo.volume.clone(),
-            boundary: self.geo.boundary.clone(),
-            exposed_area: self.geo.exposed_area.clone(),
-            gamma: self.geo.gamma.clone(),
-            moment: self.geo.moment.clone(),
-            beta: self.beta.clone(),
-            ell: self.ell.clone(),
-            x_build: self.x_build.clone(),
-            had_neighbours: self.had_neighbours.clone(),
+            tool_forces: self.tool_forces.to_vec(),
+            velocity_gradient: self.velocity_gradient.to_vec(),
+            correction: self.correction.to_vec(),
+            accel: self.accel.to_vec(),
+            contact_force: self.contact_force.to_vec(),
+            neighbours: self.neighbours.clone(),
+            volume: self.volume.to_vec(),
+            boundary: self.boundary.to_vec(),
+            exposed_area: self.exposed_area.to_vec(),
+            gamma: self.gamma.to_vec(),
+            moment: self.moment.to_vec(),
+            beta: self.beta.to_vec(),
+            ell: self.ell.to_vec(),
+            x_build: self.x_build.to_vec(),
+            had_neighbours: self.had_neighbours.to_vec(),
             neighbour_builds: self.neighbour_builds,
         }
+    }
+}
+
+impl Simulation {
+    /// Borrow the dynamic state (see the module documentation).
+    pub fn state_ref(&self) -> StateRef<'_> {
+        StateRef {
+            particles: &self.particles,
+            tools: &self.tools,
+            time: self.time,
+            step: self.step,
+            dt: self.dt,
+            energies: self.energies,
+            removed: self.removed,
+            tool_forces: &self.tool_forces,
+            velocity_gradient: &self.velocity_gradient,
+            correction: &self.correction,
+            accel: &self.accel,
+            contact_force: &self.contact_force,
+            neighbours: &self.nb,
+            volume: &self.geo.volume,
+            boundary: &self.geo.boundary,
+            exposed_area: &self.geo.exposed_area,
+            gamma: &self.geo.gamma,
+            moment: &self.geo.moment,
+            beta: &self.beta,
+            ell: &self.ell,
+            x_build: &self.x_build,
+            had_neighbours: &self.had_neighbours,
+            neighbour_builds: self.neighbour_builds,
+        }
+    }
+
+    /// Capture the dynamic state (see the module documentation) as an owned copy.
+    pub fn capture_state(&self) -> SolverState {
+        self.state_ref().to_owned()
     }
 
     /// Put a captured state back into a simulation built from the same setup; the next
