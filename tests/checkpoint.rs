@@ -14,6 +14,11 @@ use fvpm_core::solver::Kind;
 
 /// The seed case on an 866-particle specimen (80 µm spacing), geometry every 4 steps.
 fn tiny_case() -> (case::Case, String) {
+    tiny_case_model(false)
+}
+
+/// [`tiny_case`] as the full model or as the half model (a symmetry plane with images).
+fn tiny_case_model(half: bool) -> (case::Case, String) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
     let text = std::fs::read_to_string(path).expect("cases/scratch.toml");
     let overrides: Vec<String> = [
@@ -28,6 +33,7 @@ fn tiny_case() -> (case::Case, String) {
     ]
     .iter()
     .map(|s| s.to_string())
+    .chain([format!("specimen.half={half}")])
     .collect();
     case::parse(&text, "cases/scratch.toml", &overrides).expect("tiny case")
 }
@@ -127,7 +133,17 @@ fn steps(run: &mut ScratchRun, n: u64) {
 
 #[test]
 fn resume_from_a_checkpoint_is_bit_identical() {
-    let (case, text) = tiny_case();
+    resume_is_bit_identical(false);
+}
+
+#[test]
+fn resume_of_a_half_model_is_bit_identical() {
+    // the images of the symmetry plane have rows in the neighbour list and the geometry
+    resume_is_bit_identical(true);
+}
+
+fn resume_is_bit_identical(half: bool) {
+    let (case, text) = tiny_case_model(half);
     let total = 120;
     let mut straight = ScratchRun::new(&case).unwrap();
     steps(&mut straight, total);
@@ -136,7 +152,11 @@ fn resume_from_a_checkpoint_is_bit_identical() {
     // k = 37 is not a multiple of geometry_interval = 4: the cached geometry belongs to the
     // positions of step 36, so a resume that recomputed it from the current ones would drift
     let k = 37;
-    let dir = scratch_dir("resume-bit-identical");
+    let dir = scratch_dir(if half {
+        "resume-bit-identical-half"
+    } else {
+        "resume-bit-identical"
+    });
     let mut first = ScratchRun::new(&case).unwrap();
     let outputs = RunOutputs::start(&dir, &first, &text).unwrap();
     steps(&mut first, k);
@@ -308,7 +328,13 @@ fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // before use (the boxes, recomputed at every geometry update, and the geometry's
     // own-face scratch). A field added to Simulation but not carried by solver::state
     // fails here.
-    let (case, _) = tiny_case();
+    for half in [false, true] {
+        restored_equals_captured(half);
+    }
+}
+
+fn restored_equals_captured(half: bool) {
+    let (case, _) = tiny_case_model(half);
     let mut first = ScratchRun::new(&case).unwrap();
     steps(&mut first, 37);
     let mut second = ScratchRun::new(&case).unwrap();

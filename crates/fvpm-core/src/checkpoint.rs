@@ -35,7 +35,7 @@ use crate::solver::state::SolverState;
 use crate::solver::{Energies, Kind, Particles, Removed, SolverError};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -93,6 +93,7 @@ pub fn write(
     let s = run.sim.state_ref();
     let d = run.driver_state();
     let tools = serde_json::to_string(s.tools).map_err(std::io::Error::other)?;
+    let planes = serde_json::to_string(s.planes).map_err(std::io::Error::other)?;
     h5::write_atomic(path, |f| {
         h5::attr_str(f, "format", FORMAT)?;
         h5::attr(f, "version", VERSION)?;
@@ -108,6 +109,16 @@ pub fn write(
         h5::attr(&g, "dt", s.dt)?;
         h5::attr(&g, "neighbour_builds", s.neighbour_builds)?;
         h5::attr_str(&g, "tools", &tools)?;
+        h5::attr_str(&g, "planes", &planes)?;
+        let ng = s.ghost_src.len();
+        h5::put(&g, "ghost_src", s.ghost_src, &[ng], None)?;
+        h5::put(
+            &g,
+            "ghost_plane",
+            s.ghost_plane.as_flattened(),
+            &[ng, 3],
+            None,
+        )?;
         h5::put3(&g, "x", &p.x, "m")?;
         h5::put3(&g, "v", &p.v, "m/s")?;
         h5::put(&g, "h", &p.h, &[n], Some("m"))?;
@@ -140,9 +151,9 @@ pub fn write(
         h5::put(&g, "nb_offsets", &offsets, &[offsets.len()], None)?;
         h5::put(&g, "nb_index", &nb.index, &[m], None)?;
         h5::put(&g, "nb_rev", &nb.rev, &[m], None)?;
-        h5::put(&g, "volume", s.volume, &[n], Some("m^3"))?;
+        h5::put(&g, "volume", s.volume, &[n + ng], Some("m^3"))?;
         h5::put3(&g, "boundary", s.boundary, "m^2")?;
-        h5::put(&g, "exposed_area", s.exposed_area, &[n], Some("m^2"))?;
+        h5::put(&g, "exposed_area", s.exposed_area, &[n + ng], Some("m^2"))?;
         h5::put3(&g, "gamma", s.gamma, "m^2")?;
         h5::put(&g, "moment", s.moment, &[m], Some("m^3"))?;
         h5::put3(&g, "beta", s.beta, "m^2")?;
@@ -249,6 +260,18 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     let m = h5::rows(&g, "nb_index").map_err(ctx)?;
     let get = |name: &str| h5::get::<f64>(&g, name, &[n]).map_err(ctx);
     let get3 = |name: &str| h5::get3(&g, name, n).map_err(ctx);
+    // the images' rows follow the particles' in the geometry and neighbour arrays (S6)
+    let ng = h5::rows(&g, "ghost_src").map_err(ctx)?;
+    let ext = n + ng;
+    let ghost_src = h5::get::<u32>(&g, "ghost_src", &[ng]).map_err(ctx)?;
+    let ghost_plane: Vec<[u8; 3]> = h5::get::<u8>(&g, "ghost_plane", &[ng, 3])
+        .map_err(ctx)?
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let planes_json = h5::read_attr_str(&g, "planes").map_err(ctx)?;
+    let planes =
+        serde_json::from_str(&planes_json).map_err(|e| ctx(format!("attribute `planes`: {e}")))?;
     let kinds = h5::get::<i64>(&g, "kind", &[n])
         .and_then(|v| v.into_iter().map(kind_of).collect::<Result<Vec<_>, _>>())
         .map_err(ctx)?;
@@ -320,20 +343,23 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
             index: h5::get::<u32>(&g, "nb_index", &[m]).map_err(ctx)?,
             rev: h5::get::<u32>(&g, "nb_rev", &[m]).map_err(ctx)?,
         },
-        volume: get("volume")?,
-        boundary: get3("boundary")?,
-        exposed_area: get("exposed_area")?,
+        volume: h5::get::<f64>(&g, "volume", &[ext]).map_err(ctx)?,
+        boundary: h5::get3(&g, "boundary", ext).map_err(ctx)?,
+        exposed_area: h5::get::<f64>(&g, "exposed_area", &[ext]).map_err(ctx)?,
         gamma: h5::get3(&g, "gamma", m).map_err(ctx)?,
         moment: h5::get::<f64>(&g, "moment", &[m]).map_err(ctx)?,
         beta: h5::get3(&g, "beta", m).map_err(ctx)?,
         ell: get("ell")?,
-        x_build: get3("x_build")?,
+        x_build: h5::get3(&g, "x_build", ext).map_err(ctx)?,
         had_neighbours: h5::get::<u8>(&g, "had_neighbours", &[n])
             .map_err(ctx)?
             .into_iter()
             .map(|a| a != 0)
             .collect(),
         neighbour_builds: h5::read_attr(&g, "neighbour_builds").map_err(ctx)?,
+        planes,
+        ghost_src,
+        ghost_plane,
     };
 
     let gs = f

@@ -1528,6 +1528,8 @@ impl Simulation {
         });
         self.set_accelerations(&f);
         self.half_kick(dt);
+        // keep the images the mirror of the particles' end-of-step state (S6)
+        self.sync_ghosts();
         self.time += dt;
         self.step = step;
         // books (powers at the half step, work over dt)

@@ -7,13 +7,17 @@
 //!   decides the next rebuild), and the geometry cached at the last geometry update (V, B,
 //!   exposed areas, β per entry, ℓ per particle) — with `geometry_interval > 1` these belong
 //!   to older positions than the current ones, so they are stored, not recomputed,
-//! * `had_neighbours` (the hole check) and the last velocity gradients and corrections.
+//! * `had_neighbours` (the hole check) and the last velocity gradients and corrections,
+//! * the symmetry planes (positions move with their speeds) and which images (S6) the
+//!   last rebuild made: the neighbour list and the cached geometry have rows for the
+//!   images too (indices ≥ the particle count), so the per-image arrays are re-derived
+//!   from the particles and this list on restore.
 //!
 //! What the setup determines (materials, options, groups, per-material constants, the
 //! Verlet skin) is not stored: [`Simulation::restore_state`] is applied to a simulation
 //! freshly built from the same case, and checks that the sizes agree.
 
-use super::{Energies, Particles, Removed, Simulation, SolverError};
+use super::{Energies, Particles, Removed, Simulation, SolverError, SymmetryPlane};
 use crate::contact::Tool;
 use crate::material::Mat3;
 use crate::neighbours::Neighbours;
@@ -48,6 +52,10 @@ pub struct SolverState {
     pub x_build: Vec<[f64; 3]>,
     pub had_neighbours: Vec<bool>,
     pub neighbour_builds: u64,
+    pub planes: Vec<SymmetryPlane>,
+    /// Source particle and reflected plane per axis (`u8::MAX`: none) of each image.
+    pub ghost_src: Vec<u32>,
+    pub ghost_plane: Vec<[u8; 3]>,
 }
 
 /// The same state borrowed from the simulation (what a checkpoint writer reads, without
@@ -77,6 +85,9 @@ pub struct StateRef<'a> {
     pub x_build: &'a [[f64; 3]],
     pub had_neighbours: &'a [bool],
     pub neighbour_builds: u64,
+    pub planes: &'a [SymmetryPlane],
+    pub ghost_src: &'a [u32],
+    pub ghost_plane: &'a [[u8; 3]],
 }
 
 impl StateRef<'_> {
@@ -106,6 +117,9 @@ impl StateRef<'_> {
             x_build: self.x_build.to_vec(),
             had_neighbours: self.had_neighbours.to_vec(),
             neighbour_builds: self.neighbour_builds,
+            planes: self.planes.to_vec(),
+            ghost_src: self.ghost_src.to_vec(),
+            ghost_plane: self.ghost_plane.to_vec(),
         }
     }
 }
@@ -137,6 +151,9 @@ impl Simulation {
             x_build: &self.x_build,
             had_neighbours: &self.had_neighbours,
             neighbour_builds: self.neighbour_builds,
+            planes: &self.planes,
+            ghost_src: &self.ghosts.src,
+            ghost_plane: &self.ghosts.plane,
         }
     }
 
@@ -171,13 +188,8 @@ impl Simulation {
             ("corrections", s.correction.len()),
             ("accelerations", s.accel.len()),
             ("contact forces", s.contact_force.len()),
-            ("volumes", s.volume.len()),
-            ("boundary vectors", s.boundary.len()),
-            ("exposed areas", s.exposed_area.len()),
             ("lengths", s.ell.len()),
-            ("build positions", s.x_build.len()),
             ("neighbour flags", s.had_neighbours.len()),
-            ("neighbour rows", s.neighbours.len()),
         ];
         for (what, len) in per_particle {
             if len != n {
@@ -185,6 +197,40 @@ impl Simulation {
                     "state has {len} {what} for {n} particles"
                 )));
             }
+        }
+        // rows of the particles and their images (S6)
+        let ng = s.ghost_src.len();
+        let ext = n + ng;
+        for (what, len) in [
+            ("image planes", s.ghost_plane.len() + n),
+            ("volumes", s.volume.len()),
+            ("boundary vectors", s.boundary.len()),
+            ("exposed areas", s.exposed_area.len()),
+            ("build positions", s.x_build.len()),
+            ("neighbour rows", s.neighbours.len()),
+        ] {
+            if len != ext {
+                return Err(SolverError::BadSetup(format!(
+                    "state has {len} {what} for {n} particles and {ng} images"
+                )));
+            }
+        }
+        if s.planes.len() != self.planes.len() {
+            return Err(SolverError::BadSetup(format!(
+                "state has {} symmetry planes, the setup {}",
+                s.planes.len(),
+                self.planes.len()
+            )));
+        }
+        if s.ghost_src.iter().any(|&k| k as usize >= n)
+            || s.ghost_plane
+                .iter()
+                .flatten()
+                .any(|&k| k != super::NO_PLANE && k as usize >= s.planes.len())
+        {
+            return Err(SolverError::BadSetup(
+                "state: an image names a particle or plane that does not exist".into(),
+            ));
         }
         let m = s.neighbours.index.len();
         for (what, len) in [
@@ -253,8 +299,12 @@ impl Simulation {
         self.x_build = s.x_build;
         self.had_neighbours = s.had_neighbours;
         self.neighbour_builds = s.neighbour_builds;
+        self.planes = s.planes;
+        self.ghosts.src = s.ghost_src;
+        self.ghosts.plane = s.ghost_plane;
+        self.sync_ghosts();
         // the boxes are recomputed from the positions at the start of every geometry update
-        self.boxes.update(&self.particles.x, &self.particles.h);
+        self.boxes.update(&self.ghosts.x, &self.ghosts.h);
         Ok(())
     }
 }
