@@ -12,6 +12,7 @@
 //! - [`geometry`]: exact particle volumes V_i, interaction vectors Γ_ij, β_ij and the
 //!   free-surface vectors B_i, by one sweep per box face (`docs/theory.md`).
 //! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
+//! - [`taylor`]: the Taylor impact benchmark (copper bar on a rigid frictionless wall).
 
 pub mod case;
 pub mod cloud;
@@ -24,6 +25,7 @@ pub mod neighbours;
 pub mod scene;
 pub mod scratch;
 pub mod solver;
+pub mod taylor;
 
 pub use cloud::{Boxes, Cloud};
 pub use error::GeometryError;

@@ -93,6 +93,12 @@ pub struct SolverOptions {
     /// momentum stays conserved; the cost is an O(strain increment) error in the areas
     /// (`docs/validation.md` measures it). Deletions always trigger a recompute.
     pub geometry_interval: u32,
+    /// Let each box half-width follow the material stretch: h_i = h_i⁰·λ_max(F_i), with F_i
+    /// the particle's deformation gradient since the start (Ḟ = L F, midpoint rule) and
+    /// λ_max its largest principal stretch (H1 in `docs/theory.md` §2). Fixed-size boxes stop
+    /// overlapping once the spacing in some direction exceeds 2h (a lateral stretch of 2 at
+    /// h = 0.75Δx): the Taylor bar's foot then opens holes. Off by default.
+    pub h_follows_stretch: bool,
 }
 
 impl Default for SolverOptions {
@@ -113,6 +119,7 @@ impl Default for SolverOptions {
             damage_deletion: true,
             geometry_interval: 1,
             h_tiebreak: 1e-3,
+            h_follows_stretch: false,
         }
     }
 }
@@ -418,6 +425,12 @@ pub struct Simulation {
     /// Geometry/neighbour rebuild counters (for reports).
     pub neighbour_builds: u64,
     had_neighbours: Vec<bool>,
+    /// Half-widths at the last neighbour build (the skin test includes their growth).
+    h_build: Vec<f64>,
+    /// With `h_follows_stretch`: the initial half-widths h⁰ and the deformation gradients F
+    /// (empty otherwise).
+    h0: Vec<f64>,
+    deformation: Vec<Mat3>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -459,6 +472,34 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 fn mat_vec(m: &Mat3, b: [f64; 3]) -> [f64; 3] {
     [dot(m[0], b), dot(m[1], b), dot(m[2], b)]
+}
+
+const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
+    std::array::from_fn(|r| std::array::from_fn(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum()))
+}
+
+/// Largest eigenvalue of a symmetric 3×3 matrix, by the trigonometric solution of the
+/// characteristic cubic (Smith 1961): λ = q + 2p cos(φ/3), with q = tr/3,
+/// p² = ‖A − qI‖²_F/6 and cos φ = det((A − qI)/p)/2.
+fn largest_eigenvalue_sym3(a: &Mat3) -> f64 {
+    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    let d = [a[0][0] - q, a[1][1] - q, a[2][2] - q];
+    let p2 = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + 2.0 * off) / 6.0;
+    if p2 <= 0.0 {
+        return q;
+    }
+    let pp = p2.sqrt();
+    let b: Mat3 = std::array::from_fn(|r| {
+        std::array::from_fn(|c| (a[r][c] - if r == c { q } else { 0.0 }) / pp)
+    });
+    let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+        - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
+    let phi = (0.5 * det).clamp(-1.0, 1.0).acos() / 3.0;
+    q + 2.0 * pp * phi.cos()
 }
 
 /// Inverse of a 3×3 matrix and a reciprocal condition estimate (Frobenius norms).
@@ -627,7 +668,14 @@ impl Simulation {
             consts,
             neighbour_builds: 0,
             had_neighbours: Vec::new(),
+            h_build: Vec::new(),
+            h0: Vec::new(),
+            deformation: Vec::new(),
         };
+        if sim.options.h_follows_stretch {
+            sim.h0.clone_from(&sim.particles.h);
+            sim.deformation = vec![IDENTITY; n];
+        }
         for t in &sim.tools {
             t.validate().map_err(SolverError::BadSetup)?;
         }
@@ -764,16 +812,22 @@ impl Simulation {
     fn update_geometry(&mut self, force_rebuild: bool) {
         let p = &self.particles;
         self.boxes.update(&p.x, &p.h);
-        let rebuild = force_rebuild || self.x_build.len() != p.len() || {
-            let lim = 0.5 * self.skin;
-            p.x.par_iter()
-                .zip(&self.x_build)
-                .zip(&p.active)
-                .any(|((x, xb), &act)| act && (0..3).any(|a| (x[a] - xb[a]).abs() > lim))
-        };
+        let rebuild =
+            force_rebuild || self.x_build.len() != p.len() || self.h_build.len() != p.len() || {
+                let lim = 0.5 * self.skin;
+                p.x.par_iter()
+                    .zip(&self.x_build)
+                    .zip(&p.active)
+                    .zip(p.h.par_iter().zip(&self.h_build))
+                    .any(|(((x, xb), &act), (h, hb))| {
+                        // a box face moves by the centre's motion plus the half-width's change
+                        act && (0..3).any(|a| (x[a] - xb[a]).abs() + (h - hb).abs() > lim)
+                    })
+            };
         if rebuild {
             self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &p.active, self.skin);
             self.x_build.clone_from(&p.x);
+            self.h_build.clone_from(&p.h);
             self.neighbour_builds += 1;
         }
         geometry::compute_into(&mut self.geo, &self.boxes, &p.x, &p.active, &self.nb);
@@ -796,6 +850,48 @@ impl Simulation {
                 f64::INFINITY
             };
         });
+    }
+
+    /// H1: F_i ← (I − ½ΔtL_i)⁻¹(I + ½ΔtL_i)F_i (midpoint rule for Ḟ = LF, second order, and
+    /// det F follows the continuity equation S3 to second order), then h_i = h_i⁰·λ_max(F_i)
+    /// with λ_max² the largest eigenvalue of FᵀF. The new half-widths take effect at the next
+    /// geometry update, so each step's forces and strain rates use one and the same geometry
+    /// (S1–S2 stay work-conjugate). Fixed particles keep their boxes.
+    fn follow_stretch(&mut self, dt: f64) {
+        let l = &self.velocity_gradient;
+        let p = &mut self.particles;
+        let h0 = &self.h0;
+        self.deformation
+            .par_iter_mut()
+            .zip(p.h.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (f, h))| {
+                if !p.active[i] || p.kind[i] == Kind::Fixed {
+                    return;
+                }
+                let li = &l[i];
+                let half: Mat3 =
+                    std::array::from_fn(|a| std::array::from_fn(|b| 0.5 * dt * li[a][b]));
+                let plus: Mat3 =
+                    std::array::from_fn(|a| std::array::from_fn(|b| IDENTITY[a][b] + half[a][b]));
+                let minus: Mat3 =
+                    std::array::from_fn(|a| std::array::from_fn(|b| IDENTITY[a][b] - half[a][b]));
+                // the midpoint step, or the explicit one if I − ½ΔtL is singular
+                let step = match invert3(&minus) {
+                    Some((inv, _)) => mat_mul(&inv, &plus),
+                    None => std::array::from_fn(|a| {
+                        std::array::from_fn(|b| IDENTITY[a][b] + 2.0 * half[a][b])
+                    }),
+                };
+                *f = mat_mul(&step, f);
+                let c: Mat3 = std::array::from_fn(|a| {
+                    std::array::from_fn(|b| (0..3).map(|k| f[k][a] * f[k][b]).sum())
+                });
+                let stretch = largest_eigenvalue_sym3(&c).max(0.0).sqrt();
+                if stretch.is_finite() && stretch > 0.0 {
+                    *h = h0[i] * stretch;
+                }
+            });
     }
 
     /// L_i from the current velocities and geometry (S2).
@@ -1176,6 +1272,7 @@ impl Simulation {
             self.dt,
             self.tools.clone(),
             self.step,
+            self.deformation.clone(),
         );
         match self.try_step() {
             Ok(()) => Ok(()),
@@ -1189,6 +1286,7 @@ impl Simulation {
                     self.dt,
                     self.tools,
                     self.step,
+                    self.deformation,
                 ) = backup;
                 self.update_geometry(true);
                 Err(e)
@@ -1222,6 +1320,9 @@ impl Simulation {
         }
         // strain rates at v^{n+1/2}, stress update
         self.compute_velocity_gradient();
+        if self.options.h_follows_stretch {
+            self.follow_stretch(dt);
+        }
         let (wp, failed) = self.update_stress(dt);
         if !failed.is_empty() {
             self.delete(&failed);
@@ -1357,5 +1458,98 @@ impl Simulation {
             self.step()?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod stretch_tests {
+    use super::*;
+
+    #[test]
+    fn largest_eigenvalue_of_symmetric_matrices() {
+        // diagonal, repeated, and a rotated diag(4, 1, 0.25): R diag Rᵀ with R a rotation
+        // about (1, 1, 1)/√3 by 0.7 rad (Rodrigues), checked against the known spectrum
+        assert_eq!(largest_eigenvalue_sym3(&IDENTITY), 1.0);
+        let d = [[0.25, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 1.0]];
+        assert!((largest_eigenvalue_sym3(&d) - 4.0).abs() < 1e-14);
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let k = [1.0 / 3f64.sqrt(); 3];
+        let kx: Mat3 = [[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]];
+        let r: Mat3 = std::array::from_fn(|a| {
+            std::array::from_fn(|b| IDENTITY[a][b] * c + s * kx[a][b] + (1.0 - c) * k[a] * k[b])
+        });
+        let lam = [[4.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.25]];
+        let rt: Mat3 = std::array::from_fn(|a| std::array::from_fn(|b| r[b][a]));
+        let m = mat_mul(&mat_mul(&r, &lam), &rt);
+        assert!((largest_eigenvalue_sym3(&m) - 4.0).abs() < 1e-13);
+    }
+
+    #[test]
+    fn h_follows_a_homogeneous_stretch() {
+        // a 6³ lattice whose velocities are held at v_i = (0, 0, ε̇ z_i⁰): the motion is
+        // z = z⁰(1 + ε̇t), so F = diag(1, 1, 1 + ε̇t) and h_i = h⁰(1 + ε̇t) exactly; the
+        // interior particles' L is exact (patch test), and the midpoint rule is second
+        // order: checked on h/h⁰ − 1 to 1e-3. Off: h stays as given.
+        let dx = 1e-4;
+        let m_side = 6;
+        let mut x = Vec::new();
+        for k in 0..m_side {
+            for j in 0..m_side {
+                for i in 0..m_side {
+                    x.push([
+                        (i as f64 + 0.5) * dx,
+                        (j as f64 + 0.5) * dx,
+                        (k as f64 + 0.5) * dx,
+                    ]);
+                }
+            }
+        }
+        let n = x.len();
+        let rate = 1e4;
+        let mut m = Material::copper_seed();
+        m.strength.a = 1e12;
+        m.damage = None;
+        let run = |on: bool| {
+            let setup = Setup {
+                h: vec![0.75 * dx; n],
+                v: x.iter().map(|p| [0.0, 0.0, rate * p[2]]).collect(),
+                material: vec![0; n],
+                kind: (0..n).map(|i| Kind::Prescribed(i as u16)).collect(),
+                groups: x
+                    .iter()
+                    .map(|p| VelocityBc::all([0.0, 0.0, rate * p[2]]))
+                    .collect(),
+                materials: vec![m],
+                x: x.clone(),
+                options: SolverOptions {
+                    h_follows_stretch: on,
+                    h_tiebreak: 0.0,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let mut sim = Simulation::new(setup).unwrap();
+            for _ in 0..50 {
+                sim.step().unwrap();
+            }
+            sim
+        };
+        let sim = run(true);
+        let want = rate * sim.time;
+        let mut checked = 0;
+        for i in 0..n {
+            if sim.geometry().exposed_area[i] > 0.0 {
+                continue;
+            }
+            let got = sim.particles.h[i] / (0.75 * dx) - 1.0;
+            assert!(
+                (got - want).abs() <= 1e-3 * want,
+                "particle {i}: h/h0 - 1 = {got:e}, want {want:e}"
+            );
+            checked += 1;
+        }
+        assert_eq!(checked, 64);
+        let off = run(false);
+        assert!(off.particles.h.iter().all(|&h| h == 0.75 * dx));
     }
 }

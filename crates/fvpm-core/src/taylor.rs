@@ -1,0 +1,278 @@
+//! The Taylor impact (Taylor anvil) benchmark: a copper cylinder flying along −z onto a rigid,
+//! frictionless wall (Wilkins–Guinan copper, Simo 1992 §7.2; validation-data §5.1 case 2).
+//!
+//! # The wall
+//!
+//! A frictionless rigid wall is a mirror plane: the bar and its mirror image hit each other
+//! head on, and on the plane the normal velocity vanishes by symmetry while the tangential
+//! velocity is free. So the wall is built as a mirror condition on a lattice layer:
+//!
+//! * the lattice is shifted so that the **wall layer** has its centres *on* the wall plane
+//!   z = 0 (centres at z = kΔx, k = 0 … n − 1). The real bar is [0, L0] with
+//!   L0 = (n − ½)Δx: layer 0 stands for the half cell [0, Δx/2] and its mirror image;
+//! * the wall layer holds v_z = 0 (a roller, [`VelocityBc::component`]), its lateral velocity
+//!   is free. That is the exact discrete mirror condition for a layer on the plane: v_z is
+//!   odd in z, so it vanishes there. Every other particle starts at −v0.
+//!
+//! Why not the penalty plane ([`crate::contact::Plane`])? It pushes on the box faces,
+//! which overhang the particle volumes by h − Δx/2, so the bar would stand (h − Δx/2) plus the
+//! penetration above the wall, and more wherever h grows with the stretch (the lateral
+//! expansion at the foot is 2–3×). The roller layer has no such offset. What it leaves out:
+//! material that was not on the wall at the start and folds onto it later is not held by the
+//! wall (in the benchmark the lateral surface does not fold at 227 m/s), and the wall layer
+//! cannot separate (no rebound is expected within 80 µs for this case).
+//!
+//! # What is measured (SI, m)
+//!
+//! * **Length** L = max_i z_i + Δx/2: the highest centre plus half an initial spacing (the
+//!   top end stays elastic, so its cells keep their height to 0.1 %), measured from the wall
+//!   z = 0. At t = 0 it is L0 exactly.
+//! * **Impact-face radius** R = max_{i ∈ wall layer} ρ_i + (R0 − ρ_max⁰), ρ_i = √(x_i² + y_i²):
+//!   the outermost wall-layer centre plus its initial distance to the bar's surface, which is
+//!   carried undeformed (it is < Δx). At t = 0 it is R0 exactly.
+//!
+//! # The cross-section
+//!
+//! The lattice columns (centres ((i + ½)Δx, (j + ½)Δx)) are kept by whole rings of equal
+//! ρ, as many rings as bring the section's cell area N_colΔx² nearest to πR0²
+//! ([`TaylorBar::area_error`] is what remains), so that the bar's mass and momentum are
+//! right to within one ring. Clipping at ρ < R0 instead gives +3.5 % area at R0/Δx = 4 and
+//! +12 % at 3. Rings are discrete, so the area error jumps with Δx (between −20 % and +14 %
+//! for R0/Δx from 2.4 to 3.6); the layer count n is therefore picked within ±8 % of the
+//! requested resolution for the smallest area error (|error| < 1.5 % for R0/Δx ≥ 3).
+
+use crate::material::Material;
+use crate::scene::{cylinder_lattice, Axis, SceneError};
+use crate::solver::{Kind, Setup, Simulation, SolverError, SolverOptions, VelocityBc};
+
+/// The benchmark's set-up (SI units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaylorParams {
+    /// Initial length L0 (m).
+    pub length: f64,
+    /// Initial radius R0 (m).
+    pub radius: f64,
+    /// Impact speed v0 (m/s), towards the wall (−z).
+    pub speed: f64,
+    /// Target particles per radius, R0/Δx. The lattice has n layers, Δx = L0/(n − ½), with n
+    /// within ±8 % of L0·`per_radius`/R0 + ½ chosen for the smallest cross-section area
+    /// error (module documentation, "The cross-section").
+    pub per_radius: f64,
+    /// Box half-width over spacing, h/Δx.
+    pub h_over_dx: f64,
+    pub material: Material,
+    pub options: SolverOptions,
+}
+
+impl Default for TaylorParams {
+    /// Wilkins–Guinan copper bar: L0 = 32.4 mm, R0 = 3.2 mm, 227 m/s, 4 particles per radius.
+    fn default() -> Self {
+        TaylorParams {
+            length: 32.4e-3,
+            radius: 3.2e-3,
+            speed: 227.0,
+            per_radius: 4.0,
+            h_over_dx: 0.75,
+            material: Material::copper_wilkins_guinan(),
+            options: SolverOptions::default(),
+        }
+    }
+}
+
+/// The references of validation-data §5.1 case 2 at 80 µs (m).
+pub const REFERENCE_RADIUS: f64 = 7.1e-3;
+/// Final length, m (FE codes give 21.42–21.55 mm).
+pub const REFERENCE_LENGTH: f64 = 21.45e-3;
+/// End time of the benchmark, s.
+pub const END_TIME: f64 = 80e-6;
+
+/// Could not build the bar.
+#[derive(Debug, thiserror::Error)]
+pub enum TaylorError {
+    #[error("bar: {0}")]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+}
+
+/// A Taylor bar simulation.
+#[derive(Debug, Clone)]
+pub struct TaylorBar {
+    pub sim: Simulation,
+    /// Lattice spacing Δx (m).
+    pub dx: f64,
+    /// The particles of the wall layer (centres on z = 0).
+    pub wall_layer: Vec<usize>,
+    /// R0 − ρ_max⁰: the initial distance from the outermost wall-layer centre to the bar's
+    /// surface (m), see the module documentation.
+    pub rim_offset: f64,
+    /// Particles with exposed area at t = 0.
+    initially_exposed: Vec<bool>,
+    /// Exposed (free-surface) area at t = 0 (m²).
+    pub initial_free_area: f64,
+    /// Lattice cross-section (cells) over πR0², minus 1.
+    pub area_error: f64,
+    /// Initial mass (kg) of all particles.
+    pub initial_mass: f64,
+}
+
+/// Length and impact-face radius of the bar (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaylorShape {
+    pub length: f64,
+    pub radius: f64,
+    /// Largest radial centre distance of any particle, plus the rim offset (m).
+    pub max_radius: f64,
+    /// Particles that had no exposed area at t = 0 and have some now: the boxes around them
+    /// have opened a hole (an internal free surface).
+    pub opened: usize,
+    /// Exposed (free-surface) area now (m²).
+    pub free_area: f64,
+}
+
+/// The clip radius of the cross-section and the column count N_col: between the last kept
+/// ring of columns and the next one, keeping as many whole rings as bring N_colΔx² nearest
+/// to πR0².
+fn equal_area_clip(radius: f64, dx: f64) -> (f64, f64) {
+    let target = std::f64::consts::PI * radius * radius / (dx * dx);
+    let m = (radius / dx).ceil() as i64 + 2;
+    let mut rings: Vec<f64> = Vec::new();
+    for i in 0..m {
+        for j in 0..m {
+            rings.push((((i as f64 + 0.5) * dx).powi(2) + ((j as f64 + 0.5) * dx).powi(2)).sqrt());
+        }
+    }
+    rings.sort_by(f64::total_cmp);
+    // one quadrant: 4 columns per entry
+    let mut best = (f64::INFINITY, rings[0], 0.0);
+    let mut k = 0;
+    while k < rings.len() {
+        let mut e = k;
+        while e + 1 < rings.len() && rings[e + 1] - rings[k] < 1e-9 * dx {
+            e += 1;
+        }
+        let count = 4.0 * (e + 1) as f64;
+        let next = rings.get(e + 1).copied().unwrap_or(rings[e] + dx);
+        let miss = (count - target).abs();
+        if miss < best.0 {
+            best = (miss, 0.5 * (rings[e] + next), count);
+        }
+        k = e + 1;
+    }
+    (best.1, best.2)
+}
+
+impl TaylorBar {
+    /// Build the lattice, the wall layer and the solver.
+    pub fn new(p: &TaylorParams) -> Result<Self, TaylorError> {
+        if !(p.per_radius.is_finite() && p.per_radius >= 1.0) {
+            return Err(SceneError::InvalidParameter {
+                name: "per_radius",
+                value: p.per_radius,
+                reason: "must be finite and >= 1".into(),
+            }
+            .into());
+        }
+        // n layers with (n − ½)Δx = L0, n near the requested resolution with the best area
+        let nominal = p.length / (p.radius / p.per_radius) + 0.5;
+        let lo = (0.92 * nominal).round().max(2.0) as u64;
+        let hi = ((1.08 * nominal).round() as u64).max(lo);
+        let mut best = (f64::INFINITY, lo, 0.0);
+        for layers in lo..=hi {
+            let dx = p.length / (layers as f64 - 0.5);
+            let (clip, count) = equal_area_clip(p.radius, dx);
+            let err = (count * dx * dx / (std::f64::consts::PI * p.radius * p.radius) - 1.0).abs();
+            if err < best.0 {
+                best = (err, layers, clip);
+            }
+        }
+        let (_, layers, clip) = best;
+        let layers = layers as f64;
+        let dx = p.length / (layers - 0.5);
+        let spec = cylinder_lattice(clip, layers * dx, dx, p.h_over_dx, Axis::Z)?;
+        let n = spec.len();
+        // shift by −Δx/2: layer k at z = kΔx, layer 0 on the wall
+        let x: Vec<[f64; 3]> = spec
+            .x
+            .iter()
+            .map(|q| [q[0], q[1], q[2] - 0.5 * dx])
+            .collect();
+        let on_wall = |q: &[f64; 3]| q[2].abs() < 1e-6 * dx;
+        let wall_layer: Vec<usize> = (0..n).filter(|&i| on_wall(&x[i])).collect();
+        let kind = (0..n)
+            .map(|i| {
+                if on_wall(&x[i]) {
+                    Kind::Prescribed(0)
+                } else {
+                    Kind::Free
+                }
+            })
+            .collect();
+        let columns = wall_layer.len() as f64;
+        let area_error = columns * dx * dx / (std::f64::consts::PI * p.radius * p.radius) - 1.0;
+        let setup = Setup {
+            h: spec.h.clone(),
+            v: vec![[0.0, 0.0, -p.speed]; n],
+            material: vec![0; n],
+            kind,
+            materials: vec![p.material],
+            groups: vec![VelocityBc::component(2, 0.0)],
+            tools: Vec::new(),
+            options: p.options,
+            x,
+        };
+        let sim = Simulation::new(setup)?;
+        let initial_mass = sim.particles.mass.iter().sum();
+        let p0 = &sim.particles;
+        let outer = wall_layer
+            .iter()
+            .map(|&i| p0.x[i][0].hypot(p0.x[i][1]))
+            .fold(0.0, f64::max);
+        let initially_exposed = sim
+            .geometry()
+            .exposed_area
+            .iter()
+            .map(|&a| a > 0.0)
+            .collect();
+        let initial_free_area = sim.geometry().exposed_area.iter().sum();
+        Ok(TaylorBar {
+            sim,
+            dx,
+            wall_layer,
+            rim_offset: p.radius - outer,
+            area_error,
+            initial_mass,
+            initially_exposed,
+            initial_free_area,
+        })
+    }
+
+    /// The current length and impact-face radius (module documentation).
+    pub fn shape(&self) -> TaylorShape {
+        let p = &self.sim.particles;
+        let rho = |i: usize| (p.x[i][0] * p.x[i][0] + p.x[i][1] * p.x[i][1]).sqrt();
+        let active = (0..p.len()).filter(|&i| p.active[i]);
+        let top = active
+            .clone()
+            .map(|i| p.x[i][2])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let max_radius = active.map(rho).fold(0.0, f64::max);
+        let face = self
+            .wall_layer
+            .iter()
+            .filter(|&&i| p.active[i])
+            .map(|&i| rho(i))
+            .fold(0.0, f64::max);
+        let geo = self.sim.geometry();
+        let opened = (0..p.len())
+            .filter(|&i| p.active[i] && !self.initially_exposed[i] && geo.exposed_area[i] > 0.0)
+            .count();
+        TaylorShape {
+            length: top + 0.5 * self.dx,
+            radius: face + self.rim_offset,
+            max_radius: max_radius + self.rim_offset,
+            opened,
+            free_area: geo.exposed_area.iter().sum(),
+        }
+    }
+}
