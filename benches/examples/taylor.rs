@@ -3,13 +3,17 @@
 //! `fvpm_core::taylor` for the wall and the measures.
 //!
 //! `cargo run --release -p fvpm-benches --example taylor -- [per_radius ...] [key=value ...]`
-//! (default ladder 4 6 8). Keys: `h_stretch=0|1` (box half-widths follow the stretch),
-//! `end=<s>` (end time), `every=<s>` (progress interval), `gi=<k>` (geometry interval).
+//! (default ladder 3.2 4 5 6). Keys: `h_stretch=0|1` (box half-widths follow the stretch),
+//! `end=<s>` (end time), `every=<s>` (progress interval), `gi=<k>` (geometry interval), `h=<h/Δx>` (box half-width
+//! over spacing, default 0.75), `mirror=1` (the wall as the bar's mirror image instead of
+//! a roller layer).
 //! Prints one row per resolution: Δx, particles, steps, wall time, final radius and length,
 //! their errors against 7.1 mm and 21.45 mm, the energy-balance error, deleted particles,
 //! and the error that stopped the run, if any.
 
-use fvpm_core::taylor::{TaylorBar, TaylorParams, END_TIME, REFERENCE_LENGTH, REFERENCE_RADIUS};
+use fvpm_core::taylor::{
+    TaylorBar, TaylorParams, Wall, END_TIME, REFERENCE_LENGTH, REFERENCE_RADIUS,
+};
 use std::time::Instant;
 
 fn main() {
@@ -31,6 +35,14 @@ fn main() {
                 "end" => end = val,
                 "every" => every = val,
                 "gi" => params.options.geometry_interval = val as u32,
+                "h" => params.h_over_dx = val,
+                "mirror" => {
+                    params.wall = if val != 0.0 {
+                        Wall::MirrorImage
+                    } else {
+                        Wall::Rollers
+                    }
+                }
                 _ => {
                     eprintln!("unknown key {k}");
                     std::process::exit(2);
@@ -44,7 +56,7 @@ fn main() {
         }
     }
     if ladder.is_empty() {
-        ladder = vec![4.0, 6.0, 8.0];
+        ladder = vec![3.2, 4.0, 5.0, 6.0];
     }
     let mut rows = Vec::new();
     for &per in &ladder {

@@ -22,6 +22,13 @@
 //! wall (in the benchmark the lateral surface does not fold at 227 m/s), and the wall layer
 //! cannot separate (no rebound is expected within 80 µs for this case).
 //!
+//! The alternative [`Wall::MirrorImage`] builds the mirror image as particles: the bar and
+//! its image (cells [−L0, L0], L0 = nΔx) fly at each other, no roller, twice the particles;
+//! the impact-face layer is then the real bar's first layer, at z = Δx/2. Both are exact
+//! mirror conditions in the continuum; measured at R0/Δx = 3.2 they differ by 20 points in
+//! the final radius (`docs/validation.md`), which is the size of the discretisation error
+//! of the foot with fixed-size boxes.
+//!
 //! # What is measured (SI, m)
 //!
 //! * **Length** L = max_i z_i + Δx/2: the highest centre plus half an initial spacing (the
@@ -62,6 +69,17 @@ pub struct TaylorParams {
     pub h_over_dx: f64,
     pub material: Material,
     pub options: SolverOptions,
+    pub wall: Wall,
+}
+
+/// How the rigid frictionless wall is represented (module documentation, "The wall").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wall {
+    /// A lattice layer on the wall plane with v_z = 0 held (the default).
+    Rollers,
+    /// The bar's mirror image, flying at +v0, built as particles: the doubled body is
+    /// symmetric about z = 0, so the plane is an exact mirror (twice the particles).
+    MirrorImage,
 }
 
 impl Default for TaylorParams {
@@ -75,6 +93,7 @@ impl Default for TaylorParams {
             h_over_dx: 0.75,
             material: Material::copper_wilkins_guinan(),
             options: SolverOptions::default(),
+            wall: Wall::Rollers,
         }
     }
 }
@@ -173,13 +192,16 @@ impl TaylorBar {
             }
             .into());
         }
-        // n layers with (n − ½)Δx = L0, n near the requested resolution with the best area
-        let nominal = p.length / (p.radius / p.per_radius) + 0.5;
+        // n layers with (n − ½)Δx = L0 (roller wall) or nΔx = L0 (mirror image), n near the
+        // requested resolution with the best area
+        let mirror = p.wall == Wall::MirrorImage;
+        let shift = if mirror { 0.0 } else { 0.5 };
+        let nominal = p.length / (p.radius / p.per_radius) + shift;
         let lo = (0.92 * nominal).round().max(2.0) as u64;
         let hi = ((1.08 * nominal).round() as u64).max(lo);
         let mut best = (f64::INFINITY, lo, 0.0);
         for layers in lo..=hi {
-            let dx = p.length / (layers as f64 - 0.5);
+            let dx = p.length / (layers as f64 - shift);
             let (clip, count) = equal_area_clip(p.radius, dx);
             let err = (count * dx * dx / (std::f64::consts::PI * p.radius * p.radius) - 1.0).abs();
             if err < best.0 {
@@ -188,35 +210,58 @@ impl TaylorBar {
         }
         let (_, layers, clip) = best;
         let layers = layers as f64;
-        let dx = p.length / (layers - 0.5);
-        let spec = cylinder_lattice(clip, layers * dx, dx, p.h_over_dx, Axis::Z)?;
+        let dx = p.length / (layers - shift);
+        let (spec, x) = if mirror {
+            // the bar and its image: cells [−L0, L0], layer k at z = (k + ½)Δx − L0
+            let spec = cylinder_lattice(clip, 2.0 * layers * dx, dx, p.h_over_dx, Axis::Z)?;
+            let x: Vec<[f64; 3]> = spec
+                .x
+                .iter()
+                .map(|q| [q[0], q[1], q[2] - layers * dx])
+                .collect();
+            (spec, x)
+        } else {
+            // shift by −Δx/2: layer k at z = kΔx, layer 0 on the wall
+            let spec = cylinder_lattice(clip, layers * dx, dx, p.h_over_dx, Axis::Z)?;
+            let x: Vec<[f64; 3]> = spec
+                .x
+                .iter()
+                .map(|q| [q[0], q[1], q[2] - 0.5 * dx])
+                .collect();
+            (spec, x)
+        };
         let n = spec.len();
-        // shift by −Δx/2: layer k at z = kΔx, layer 0 on the wall
-        let x: Vec<[f64; 3]> = spec
-            .x
-            .iter()
-            .map(|q| [q[0], q[1], q[2] - 0.5 * dx])
-            .collect();
-        let on_wall = |q: &[f64; 3]| q[2].abs() < 1e-6 * dx;
-        let wall_layer: Vec<usize> = (0..n).filter(|&i| on_wall(&x[i])).collect();
+        // the impact-face layer: on the wall (roller), or the real bar's first layer (mirror)
+        let face_z = if mirror { 0.5 * dx } else { 0.0 };
+        let on_face = |q: &[f64; 3]| (q[2] - face_z).abs() < 1e-6 * dx;
+        let wall_layer: Vec<usize> = (0..n).filter(|&i| on_face(&x[i])).collect();
         let kind = (0..n)
             .map(|i| {
-                if on_wall(&x[i]) {
+                if on_face(&x[i]) && !mirror {
                     Kind::Prescribed(0)
                 } else {
                     Kind::Free
                 }
             })
             .collect();
+        // the bar flies along −z; its image along +z
+        let v = x
+            .iter()
+            .map(|q| [0.0, 0.0, if q[2] < 0.0 { p.speed } else { -p.speed }])
+            .collect();
         let columns = wall_layer.len() as f64;
         let area_error = columns * dx * dx / (std::f64::consts::PI * p.radius * p.radius) - 1.0;
         let setup = Setup {
             h: spec.h.clone(),
-            v: vec![[0.0, 0.0, -p.speed]; n],
+            v,
             material: vec![0; n],
             kind,
             materials: vec![p.material],
-            groups: vec![VelocityBc::component(2, 0.0)],
+            groups: if mirror {
+                Vec::new()
+            } else {
+                vec![VelocityBc::component(2, 0.0)]
+            },
             tools: Vec::new(),
             options: p.options,
             x,
