@@ -13,13 +13,14 @@ use fvpm_core::taylor::{
 };
 
 /// Run the coarse bar to 80 µs and return it with its final shape and the run's result.
-fn coarse_run() -> (TaylorBar, TaylorShape, Result<(), SolverError>) {
+fn coarse_run(material_volume: bool) -> (TaylorBar, TaylorShape, Result<(), SolverError>) {
     // R0/Δx ≈ 3.2 (33 layers, 1 056 particles): the coarsest lattice whose cross-section
     // area is within 1.2 % of πR0², fast enough for the dev profile.
-    let params = TaylorParams {
+    let mut params = TaylorParams {
         per_radius: 3.2,
         ..Default::default()
     };
+    params.options.material_volume = material_volume;
     let mut bar = TaylorBar::new(&params).unwrap();
     assert!(
         bar.area_error.abs() < 0.015,
@@ -40,7 +41,7 @@ fn coarse_run() -> (TaylorBar, TaylorShape, Result<(), SolverError>) {
     let result = bar.sim.run_until(END_TIME);
     let s = bar.shape();
     println!(
-        "Taylor bar, dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
+        "Taylor bar (material_volume = {material_volume}), dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
         bar.dx * 1e3,
         bar.sim.particles.len(),
         bar.sim.step,
@@ -58,7 +59,7 @@ fn coarse_run() -> (TaylorBar, TaylorShape, Result<(), SolverError>) {
 
 #[test]
 fn taylor_bar_coarse_length_and_books() {
-    let (bar, s, result) = coarse_run();
+    let (bar, s, result) = coarse_run(false);
     result.unwrap();
     // no damage model: nothing is deleted and the mass is all there
     assert_eq!(bar.sim.removed.count, 0);
@@ -82,7 +83,30 @@ fn taylor_bar_coarse_length_and_books() {
 #[test]
 #[ignore = "misses: R = 7.748 mm, +9.1 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +7.6 % at 6 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot (163 particles get a new free surface, free area x1.30)"]
 fn taylor_bar_coarse_impact_face_radius() {
-    let (_, s, result) = coarse_run();
+    let (_, s, result) = coarse_run(false);
+    result.unwrap();
+    let e_r = s.radius / REFERENCE_RADIUS - 1.0;
+    assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
+}
+
+#[test]
+fn taylor_bar_coarse_on_the_material_volume_closes_the_books() {
+    // with the force on m_i/ρ_i (SolverOptions::material_volume) the force and the books
+    // use one volume, so the balance must close to 1 % (5 % is allowed above); the length
+    // keeps the issue's ±3 %
+    let (bar, s, result) = coarse_run(true);
+    result.unwrap();
+    assert_eq!(bar.sim.removed.count, 0);
+    let balance = bar.sim.energies.relative_error();
+    assert!(balance < 0.01, "energy balance error {balance}");
+    let e_l = s.length / REFERENCE_LENGTH - 1.0;
+    assert!(e_l.abs() <= 0.03, "final length {} m: {e_l:+.4}", s.length);
+}
+
+#[test]
+#[ignore = "misses: with material_volume R = 7.774 mm, +9.5 % of 7.1 mm (5 % asked) at R0/dx = 3.2 (+9.1 % at 4 in benches/examples/taylor.rs)"]
+fn taylor_bar_coarse_on_the_material_volume_impact_face_radius() {
+    let (_, s, result) = coarse_run(true);
     result.unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);

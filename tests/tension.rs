@@ -23,11 +23,16 @@
 //! |g_k − ½(g_{k−1} + g_{k+1})|, stays below 10 % of the mean gap away from the seeded neck
 //! (within two layers of it the neck itself makes the gaps uneven).
 //!
-//! One check misses and is a separate, ignored test (see its reason): the energy books over
-//! the whole run (kinetic + elastic + plastic + dissipated + removed − grip work = initial,
-//! within 2 % of the energy scale).
+//! The energy books over the whole run (kinetic + elastic + plastic + dissipated + removed −
+//! grip work = initial, within 2 % of the energy scale) miss with the default options (the
+//! partition volumes V_i that the forces use drift from m_i/ρ_i); the same bar is also run
+//! with `SolverOptions::material_volume` (forces on m_i/ρ_i), where they pass. Each run is
+//! made once and shared by the tests that check it; the misses are ignored tests whose
+//! reasons give the numbers.
 
 use fvpm_core::material::{JohnsonCookDamage, Material};
+use std::sync::OnceLock;
+
 use fvpm_core::solver::{Kind, Setup, Simulation, SolverError, VelocityBc};
 
 const NX: usize = 4;
@@ -79,7 +84,7 @@ struct Pull {
     eps_at_failure: f64,
 }
 
-fn pull() -> Pull {
+fn pull(material_volume: bool) -> Pull {
     let v0 = 10.0; // m/s at each grip: engineering strain rate 2v0/L ≈ 1e4 1/s
     let mut x = Vec::new();
     for k in 0..NZ {
@@ -128,6 +133,8 @@ fn pull() -> Pull {
         ..Default::default()
     };
     assert!(setup.options.damage_deletion);
+    let mut setup = setup;
+    setup.options.material_volume = material_volume;
     let mut sim = Simulation::new(setup).unwrap();
     let initial_mass: f64 = sim.particles.mass.iter().sum();
     let mut out = Pull {
@@ -218,7 +225,7 @@ fn pull() -> Pull {
     }
     out.sim = sim;
     println!(
-        "tension: t = {:.2} us, {} steps, outcome {:?}; {} deleted ({:.4e} kg, momentum {:?} kg m/s, energy {:.4e} J) at mean eps_p {:.3}; energy balance worst {:.3e}, change across the {} deletion steps {:.3e} J (background {:.3e} J per step) for {:.3e} J removed; before the neck: pairing {:.4} away from the neck ({:.4} with it), min gap {:.4} dx, max/min gap {:.4} ({} samples)",
+        "tension (material_volume = {material_volume}): t = {:.2} us, {} steps, outcome {:?}; {} deleted ({:.4e} kg, momentum {:?} kg m/s, energy {:.4e} J) at mean eps_p {:.3}; energy balance worst {:.3e}, change across the {} deletion steps {:.3e} J (background {:.3e} J per step) for {:.3e} J removed; before the neck: pairing {:.4} away from the neck ({:.4} with it), min gap {:.4} dx, max/min gap {:.4} ({} samples)",
         out.sim.time * 1e6,
         out.sim.step,
         out.outcome,
@@ -241,20 +248,25 @@ fn pull() -> Pull {
     out
 }
 
-#[test]
-fn bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
-    let r = pull();
+/// The two runs, each made once and shared by the tests that read it.
+fn default_run() -> &'static Pull {
+    static RUN: OnceLock<Pull> = OnceLock::new();
+    RUN.get_or_init(|| pull(false))
+}
+
+fn material_volume_run() -> &'static Pull {
+    static RUN: OnceLock<Pull> = OnceLock::new();
+    RUN.get_or_init(|| pull(true))
+}
+
+/// The run ended by failure (particles deleted where the neck was, with their mass,
+/// momentum and energy booked) or by a named hole, and the mass books are exact.
+fn check_failure_books(r: &Pull) {
     let sim = &r.sim;
     match &r.outcome {
         None | Some(SolverError::Isolated { .. }) => {}
         Some(e) => panic!("the run must end by failure or a named hole, not: {e}"),
     }
-    // no clumping before the neck
-    assert!(r.uniform_samples >= 100, "{} samples", r.uniform_samples);
-    assert!(r.min_gap >= 1.0 - 1e-3, "a gap closed to {} dx", r.min_gap);
-    assert!(r.gap_ratio <= 1.5, "gap ratio {}", r.gap_ratio);
-    assert!(r.pairing <= 0.10, "odd-even pairing {}", r.pairing);
-    // mass books: exact to round-off
     let active_mass: f64 = (0..sim.particles.len())
         .filter(|&i| sim.particles.active[i])
         .map(|i| sim.particles.mass[i])
@@ -295,13 +307,50 @@ fn bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
     }
 }
 
-#[test]
-#[ignore = "misses: the energy balance error grows steadily with the plastic work, to 4.96 % of the energy scale at failure (2 % asked); the deletions themselves are booked (see the other test)"]
-fn bar_pulled_to_failure_energy_books_balance_within_2_percent() {
-    let r = pull();
+/// Before the neck: no gap below Δx, max/min gap ≤ 1.5, odd–even pairing ≤ 10 %.
+fn check_no_clumping(r: &Pull) {
+    assert!(r.uniform_samples >= 100, "{} samples", r.uniform_samples);
+    assert!(r.min_gap >= 1.0 - 1e-3, "a gap closed to {} dx", r.min_gap);
+    assert!(r.gap_ratio <= 1.5, "gap ratio {}", r.gap_ratio);
+    assert!(r.pairing <= 0.10, "odd-even pairing {}", r.pairing);
+}
+
+fn check_energy_books(r: &Pull) {
     assert!(
         r.worst_balance <= 0.02,
         "energy balance error {}",
         r.worst_balance
     );
+}
+
+#[test]
+fn bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
+    check_failure_books(default_run());
+}
+
+#[test]
+fn bar_pulled_to_failure_does_not_clump_before_the_neck() {
+    check_no_clumping(default_run());
+}
+
+#[test]
+#[ignore = "misses: the energy balance error grows steadily with the plastic work, to 4.96 % of the energy scale at failure (2 % asked): the partition volumes drift from m/rho (sum 1.064 at 6000 steps); with material_volume it is 0.82 % (next tests)"]
+fn bar_pulled_to_failure_energy_books_balance_within_2_percent() {
+    check_energy_books(default_run());
+}
+
+#[test]
+fn material_volume_bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
+    check_failure_books(material_volume_run());
+}
+
+#[test]
+fn material_volume_bar_pulled_to_failure_energy_books_balance_within_2_percent() {
+    check_energy_books(material_volume_run());
+}
+
+#[test]
+#[ignore = "misses: with material_volume the odd-even pairing away from the seeded neck reaches 11.5 % of the mean gap (10 % asked; 9.1 % without the option); the neck forms earlier (first deletion at mean eps_p 0.16 instead of 0.19)"]
+fn material_volume_bar_pulled_to_failure_does_not_clump_before_the_neck() {
+    check_no_clumping(material_volume_run());
 }

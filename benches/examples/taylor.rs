@@ -5,7 +5,8 @@
 //! `cargo run --release -p fvpm-benches --example taylor -- [per_radius ...] [key=value ...]`
 //! (default ladder 3.2 4 5 6). Keys: `h_stretch=0|1` (box half-widths follow the stretch),
 //! `end=<s>` (end time), `every=<s>` (progress interval), `gi=<k>` (geometry interval), `h=<h/Δx>` (box half-width
-//! over spacing, default 0.75), `mirror=1` (the wall as the bar's mirror image instead of
+//! over spacing, default 0.75), `mv=1` (forces on the material volume m/ρ,
+//! `SolverOptions::material_volume`), `mirror=1` (the wall as the bar's mirror image instead of
 //! a roller layer).
 //! Prints one row per resolution: Δx, particles, steps, wall time, final radius and length,
 //! their errors against 7.1 mm and 21.45 mm, the energy-balance error, deleted particles,
@@ -36,6 +37,7 @@ fn main() {
                 "every" => every = val,
                 "gi" => params.options.geometry_interval = val as u32,
                 "h" => params.h_over_dx = val,
+                "mv" => params.options.material_volume = val != 0.0,
                 "mirror" => {
                     params.wall = if val != 0.0 {
                         Wall::MirrorImage

@@ -99,6 +99,13 @@ pub struct SolverOptions {
     /// overlapping once the spacing in some direction exceeds 2h (a lateral stretch of 2 at
     /// h = 0.75Δx): the Taylor bar's foot then opens holes. Off by default.
     pub h_follows_stretch: bool,
+    /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
+    /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
+    /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
+    /// With fixed box sizes V_i drifts from W_i under large strain (the boxes overhang free
+    /// surfaces by a fixed h − Δx/2; holes open under stretch), and the books then drift
+    /// with the plastic work. Off by default.
+    pub material_volume: bool,
 }
 
 impl Default for SolverOptions {
@@ -120,6 +127,7 @@ impl Default for SolverOptions {
             geometry_interval: 1,
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
+            material_volume: false,
         }
     }
 }
@@ -902,6 +910,7 @@ impl Simulation {
         let beta = &self.beta;
         let corrected = self.options.corrected_gradient;
         let max_corr = self.options.max_correction;
+        let material_volume = self.options.material_volume;
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -980,6 +989,13 @@ impl Simulation {
                                 + g[a][1] * corr[b][1]
                                 + g[a][2] * corr[b][2])
                                 / vol;
+                        }
+                    }
+                    // S2′: the force's C_i on the material volume m_i/ρ_i, L_i unchanged
+                    if material_volume {
+                        let w = p.mass[i] / p.rho[i] / vol;
+                        for v in corr.iter_mut().flatten() {
+                            *v *= w;
                         }
                     }
                 }
