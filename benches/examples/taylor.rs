@@ -105,6 +105,25 @@ fn main() {
             );
             t_next += every;
         }
+        {
+            // the impact face's outline: initial angle and final radius of its outer ring
+            let p = &bar.sim.particles;
+            let mut rim: Vec<(f64, f64, f64)> = bar
+                .wall_layer
+                .iter()
+                .map(|&i| {
+                    let r = p.x[i][0].hypot(p.x[i][1]);
+                    (r, p.x[i][1].atan2(p.x[i][0]).to_degrees(), 0.0)
+                })
+                .collect();
+            rim.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let line: Vec<String> = rim
+                .iter()
+                .take(16)
+                .map(|(r, a, _)| format!("{:.2}@{:.0}", (r + bar.rim_offset) * 1e3, a))
+                .collect();
+            println!("  outer face particles (mm @ deg): {}", line.join(" "));
+        }
         if !stop.is_empty() {
             println!("  stopped at t = {:.2} us: {stop}", bar.sim.time * 1e6);
         }
