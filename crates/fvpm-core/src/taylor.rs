@@ -22,6 +22,14 @@
 //! wall (in the benchmark the lateral surface does not fold at 227 m/s), and the wall layer
 //! cannot separate (no rebound is expected within 80 µs for this case).
 //!
+//! The wall layer's mass is ρ0V_i like every particle's, and its partition volume V_i
+//! includes the box overhang below the plane: 1.25 cells at h = 0.75Δx, where the mirror
+//! picture wants one cell (half of it real). Giving it the mass of the particle above it
+//! (one cell) was tried: at R0/Δx = 4 with `material_volume` the run went unstable at
+//! 57 µs (energy-balance stop at 25 %), so the mass stays ρ0V_i; the excess is 0.125 of a
+//! layer of the real bar's mass (0.4 % at R0/Δx = 3.2) and 25 % of the wall layer's lateral
+//! inertia.
+//!
 //! The alternative [`Wall::MirrorImage`] builds the mirror image as particles: the bar and
 //! its image (cells [−L0, L0], L0 = nΔx) fly at each other, no roller, twice the particles;
 //! the impact-face layer is then the real bar's first layer, at z = Δx/2. Both are exact
