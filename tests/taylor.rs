@@ -7,13 +7,29 @@
 //! The wall is a mirror plane held by a roller layer and the measures are defined in
 //! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`.
 
+use std::sync::OnceLock;
+
 use fvpm_core::solver::SolverError;
 use fvpm_core::taylor::{
     TaylorBar, TaylorParams, TaylorShape, END_TIME, REFERENCE_LENGTH, REFERENCE_RADIUS,
 };
 
+type Run = (TaylorBar, TaylorShape, Result<(), SolverError>);
+
+/// The coarse runs, each made once and shared by the tests that read it.
+fn coarse(material_volume: bool) -> &'static Run {
+    static DEFAULT: OnceLock<Run> = OnceLock::new();
+    static MATERIAL_VOLUME: OnceLock<Run> = OnceLock::new();
+    let cell = if material_volume {
+        &MATERIAL_VOLUME
+    } else {
+        &DEFAULT
+    };
+    cell.get_or_init(|| coarse_run(material_volume))
+}
+
 /// Run the coarse bar to 80 µs and return it with its final shape and the run's result.
-fn coarse_run(material_volume: bool) -> (TaylorBar, TaylorShape, Result<(), SolverError>) {
+fn coarse_run(material_volume: bool) -> Run {
     // R0/Δx ≈ 3.2 (33 layers, 1 056 particles): the coarsest lattice whose cross-section
     // area is within 1.2 % of πR0², fast enough for the dev profile.
     let mut params = TaylorParams {
@@ -59,8 +75,8 @@ fn coarse_run(material_volume: bool) -> (TaylorBar, TaylorShape, Result<(), Solv
 
 #[test]
 fn taylor_bar_coarse_length_and_books() {
-    let (bar, s, result) = coarse_run(false);
-    result.unwrap();
+    let (bar, s, result) = coarse(false);
+    result.clone().unwrap();
     // no damage model: nothing is deleted and the mass is all there
     assert_eq!(bar.sim.removed.count, 0);
     let mass: f64 = bar.sim.particles.mass.iter().sum();
@@ -83,8 +99,8 @@ fn taylor_bar_coarse_length_and_books() {
 #[test]
 #[ignore = "misses: R = 7.748 mm, +9.1 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +7.6 % at 6 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot (163 particles get a new free surface, free area x1.30)"]
 fn taylor_bar_coarse_impact_face_radius() {
-    let (_, s, result) = coarse_run(false);
-    result.unwrap();
+    let (_, s, result) = coarse(false);
+    result.clone().unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
 }
@@ -94,8 +110,8 @@ fn taylor_bar_coarse_on_the_material_volume_closes_the_books() {
     // with the force on m_i/ρ_i (SolverOptions::material_volume) the force and the books
     // use one volume, so the balance must close to 1 % (5 % is allowed above); the length
     // keeps the issue's ±3 %
-    let (bar, s, result) = coarse_run(true);
-    result.unwrap();
+    let (bar, s, result) = coarse(true);
+    result.clone().unwrap();
     assert_eq!(bar.sim.removed.count, 0);
     let balance = bar.sim.energies.relative_error();
     assert!(balance < 0.01, "energy balance error {balance}");
@@ -106,8 +122,8 @@ fn taylor_bar_coarse_on_the_material_volume_closes_the_books() {
 #[test]
 #[ignore = "misses: with material_volume R = 7.774 mm, +9.5 % of 7.1 mm (5 % asked) at R0/dx = 3.2 (+9.1 % at 4 in benches/examples/taylor.rs)"]
 fn taylor_bar_coarse_on_the_material_volume_impact_face_radius() {
-    let (_, s, result) = coarse_run(true);
-    result.unwrap();
+    let (_, s, result) = coarse(true);
+    result.clone().unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
 }
