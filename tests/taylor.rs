@@ -5,7 +5,11 @@
 //! (21.42–21.55 mm). Tolerances of the issue: radius ±5 %, length ±3 %.
 //!
 //! The wall is a mirror plane held by a roller layer and the measures are defined in
-//! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`.
+//! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`. Three coarse
+//! runs (R0/Δx ≈ 3.2): the defaults with h = 0.75Δx (length and books pass, the radius
+//! misses), the same with `material_volume` (radius misses), and h = Δx with
+//! `material_volume` (everything within the issue's tolerances). `docs/validation.md` has
+//! the numbers and the ladder.
 
 use std::sync::OnceLock;
 
@@ -16,24 +20,23 @@ use fvpm_core::taylor::{
 
 type Run = (TaylorBar, TaylorShape, Result<(), SolverError>);
 
-/// The coarse runs, each made once and shared by the tests that read it.
-fn coarse(material_volume: bool) -> &'static Run {
-    static DEFAULT: OnceLock<Run> = OnceLock::new();
-    static MATERIAL_VOLUME: OnceLock<Run> = OnceLock::new();
-    let cell = if material_volume {
-        &MATERIAL_VOLUME
-    } else {
-        &DEFAULT
-    };
-    cell.get_or_init(|| coarse_run(material_volume))
+/// The coarse runs: (h/Δx, `material_volume`), each made once and shared by the tests
+/// that read it.
+const VARIANTS: [(f64, bool); 3] = [(0.75, false), (0.75, true), (1.0, true)];
+
+fn coarse(variant: usize) -> &'static Run {
+    static RUNS: [OnceLock<Run>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    let (h_over_dx, material_volume) = VARIANTS[variant];
+    RUNS[variant].get_or_init(|| coarse_run(h_over_dx, material_volume))
 }
 
 /// Run the coarse bar to 80 µs and return it with its final shape and the run's result.
-fn coarse_run(material_volume: bool) -> Run {
+fn coarse_run(h_over_dx: f64, material_volume: bool) -> Run {
     // R0/Δx ≈ 3.2 (33 layers, 1 056 particles): the coarsest lattice whose cross-section
     // area is within 1.2 % of πR0², fast enough for the dev profile.
     let mut params = TaylorParams {
         per_radius: 3.2,
+        h_over_dx,
         ..Default::default()
     };
     params.options.material_volume = material_volume;
@@ -57,7 +60,7 @@ fn coarse_run(material_volume: bool) -> Run {
     let result = bar.sim.run_until(END_TIME);
     let s = bar.shape();
     println!(
-        "Taylor bar (material_volume = {material_volume}), dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
+        "Taylor bar (h/dx = {h_over_dx}, material_volume = {material_volume}), dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
         bar.dx * 1e3,
         bar.sim.particles.len(),
         bar.sim.step,
@@ -75,7 +78,7 @@ fn coarse_run(material_volume: bool) -> Run {
 
 #[test]
 fn taylor_bar_coarse_length_and_books() {
-    let (bar, s, result) = coarse(false);
+    let (bar, s, result) = coarse(0);
     result.clone().unwrap();
     // no damage model: nothing is deleted and the mass is all there
     assert_eq!(bar.sim.removed.count, 0);
@@ -99,31 +102,40 @@ fn taylor_bar_coarse_length_and_books() {
 #[test]
 #[ignore = "misses: R = 7.748 mm, +9.1 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +7.6 % at 6 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot (163 particles get a new free surface, free area x1.30)"]
 fn taylor_bar_coarse_impact_face_radius() {
-    let (_, s, result) = coarse(false);
+    let (_, s, result) = coarse(0);
     result.clone().unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
 }
 
 #[test]
-fn taylor_bar_coarse_on_the_material_volume_closes_the_books() {
-    // with the force on m_i/ρ_i (SolverOptions::material_volume) the force and the books
-    // use one volume, so the balance must close to 1 % (5 % is allowed above); the length
-    // keeps the issue's ±3 %
-    let (bar, s, result) = coarse(true);
+#[ignore = "misses: with material_volume R = 7.774 mm, +9.5 % of 7.1 mm (5 % asked) at R0/dx = 3.2 (+9.1 % at 4 in benches/examples/taylor.rs)"]
+fn taylor_bar_coarse_on_the_material_volume_impact_face_radius() {
+    let (_, s, result) = coarse(1);
+    result.clone().unwrap();
+    let e_r = s.radius / REFERENCE_RADIUS - 1.0;
+    assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
+}
+
+#[test]
+fn taylor_bar_coarse_final_shape_with_material_volume_and_h_one() {
+    // h = Δx (boxes overlap up to a spacing of 2Δx, so the foot's lateral stretch of ≈ 2.2
+    // opens fewer holes: free area ×1.14 instead of ×1.30) and the force on m_i/ρ_i
+    // (SolverOptions::material_volume): the issue's tolerances, and the books must close to
+    // 1 % since the force and the books use one volume
+    let (bar, s, result) = coarse(2);
     result.clone().unwrap();
     assert_eq!(bar.sim.removed.count, 0);
     let balance = bar.sim.energies.relative_error();
     assert!(balance < 0.01, "energy balance error {balance}");
+    assert!(
+        bar.sim.energies.kinetic < 0.02 * bar.sim.energies.initial,
+        "kinetic energy left {} of {}",
+        bar.sim.energies.kinetic,
+        bar.sim.energies.initial
+    );
     let e_l = s.length / REFERENCE_LENGTH - 1.0;
     assert!(e_l.abs() <= 0.03, "final length {} m: {e_l:+.4}", s.length);
-}
-
-#[test]
-#[ignore = "misses: with material_volume R = 7.774 mm, +9.5 % of 7.1 mm (5 % asked) at R0/dx = 3.2 (+9.1 % at 4 in benches/examples/taylor.rs)"]
-fn taylor_bar_coarse_on_the_material_volume_impact_face_radius() {
-    let (_, s, result) = coarse(true);
-    result.clone().unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
 }
