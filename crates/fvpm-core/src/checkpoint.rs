@@ -119,6 +119,16 @@ pub fn write(
             &[ng, 3],
             None,
         )?;
+        h5::put(&g, "h_build", s.h_build, &[n + ng], Some("m"))?;
+        let ns = s.h0.len();
+        h5::put(&g, "h0", s.h0, &[ns], Some("m"))?;
+        h5::put(
+            &g,
+            "deformation",
+            &flat9(s.deformation),
+            &[ns, 9],
+            Some("1"),
+        )?;
         h5::put3(&g, "x", &p.x, "m")?;
         h5::put3(&g, "v", &p.v, "m/s")?;
         h5::put(&g, "h", &p.h, &[n], Some("m"))?;
@@ -263,6 +273,7 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     // the images' rows follow the particles' in the geometry and neighbour arrays (S6)
     let ng = h5::rows(&g, "ghost_src").map_err(ctx)?;
     let ext = n + ng;
+    let ns = h5::rows(&g, "h0").map_err(ctx)?;
     let ghost_src = h5::get::<u32>(&g, "ghost_src", &[ng]).map_err(ctx)?;
     let ghost_plane: Vec<[u8; 3]> = h5::get::<u8>(&g, "ghost_plane", &[ng, 3])
         .map_err(ctx)?
@@ -360,6 +371,9 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         planes,
         ghost_src,
         ghost_plane,
+        h_build: h5::get::<f64>(&g, "h_build", &[ext]).map_err(ctx)?,
+        h0: h5::get::<f64>(&g, "h0", &[ns]).map_err(ctx)?,
+        deformation: unflat9(&h5::get::<f64>(&g, "deformation", &[ns, 9]).map_err(ctx)?),
     };
 
     let gs = f

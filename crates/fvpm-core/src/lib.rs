@@ -19,6 +19,7 @@
 //! - [`io`]: CSV/JSON/PNG results and atomic writes; `h5` (private): HDF5 plumbing;
 //!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar; [`checkpoint`]: checkpoint files;
 //!   [`output`]: the output schedule of a run (snapshots, checkpoints, final results).
+//! - [`taylor`]: the Taylor impact benchmark (copper bar on a rigid frictionless wall).
 
 pub mod case;
 pub mod checkpoint;
@@ -35,6 +36,7 @@ pub mod scene;
 pub mod scratch;
 pub mod snapshot;
 pub mod solver;
+pub mod taylor;
 
 pub use cloud::{Boxes, Cloud};
 pub use error::GeometryError;

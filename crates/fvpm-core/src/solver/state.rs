@@ -56,6 +56,11 @@ pub struct SolverState {
     /// Source particle and reflected plane per axis (`u8::MAX`: none) of each image.
     pub ghost_src: Vec<u32>,
     pub ghost_plane: Vec<[u8; 3]>,
+    /// Half-widths at the last rebuild (particles and images), and with
+    /// `h_follows_stretch` the initial half-widths and deformation gradients (else empty).
+    pub h_build: Vec<f64>,
+    pub h0: Vec<f64>,
+    pub deformation: Vec<Mat3>,
 }
 
 /// The same state borrowed from the simulation (what a checkpoint writer reads, without
@@ -88,6 +93,9 @@ pub struct StateRef<'a> {
     pub planes: &'a [SymmetryPlane],
     pub ghost_src: &'a [u32],
     pub ghost_plane: &'a [[u8; 3]],
+    pub h_build: &'a [f64],
+    pub h0: &'a [f64],
+    pub deformation: &'a [Mat3],
 }
 
 impl StateRef<'_> {
@@ -120,6 +128,9 @@ impl StateRef<'_> {
             planes: self.planes.to_vec(),
             ghost_src: self.ghost_src.to_vec(),
             ghost_plane: self.ghost_plane.to_vec(),
+            h_build: self.h_build.to_vec(),
+            h0: self.h0.to_vec(),
+            deformation: self.deformation.to_vec(),
         }
     }
 }
@@ -154,6 +165,9 @@ impl Simulation {
             planes: &self.planes,
             ghost_src: &self.ghosts.src,
             ghost_plane: &self.ghosts.plane,
+            h_build: &self.h_build,
+            h0: &self.h0,
+            deformation: &self.deformation,
         }
     }
 
@@ -207,6 +221,7 @@ impl Simulation {
             ("boundary vectors", s.boundary.len()),
             ("exposed areas", s.exposed_area.len()),
             ("build positions", s.x_build.len()),
+            ("build half-widths", s.h_build.len()),
             ("neighbour rows", s.neighbours.len()),
         ] {
             if len != ext {
@@ -214,6 +229,14 @@ impl Simulation {
                     "state has {len} {what} for {n} particles and {ng} images"
                 )));
             }
+        }
+        let stretch = if self.options.h_follows_stretch { n } else { 0 };
+        if s.h0.len() != stretch || s.deformation.len() != stretch {
+            return Err(SolverError::BadSetup(format!(
+                "state has {} initial half-widths and {} deformation gradients, the setup {stretch}",
+                s.h0.len(),
+                s.deformation.len()
+            )));
         }
         if s.planes.len() != self.planes.len() {
             return Err(SolverError::BadSetup(format!(
@@ -302,6 +325,9 @@ impl Simulation {
         self.planes = s.planes;
         self.ghosts.src = s.ghost_src;
         self.ghosts.plane = s.ghost_plane;
+        self.h_build = s.h_build;
+        self.h0 = s.h0;
+        self.deformation = s.deformation;
         self.sync_ghosts();
         // the boxes are recomputed from the positions at the start of every geometry update
         self.boxes.update(&self.ghosts.x, &self.ghosts.h);
