@@ -334,7 +334,6 @@ fn bar_pulled_to_failure_does_not_clump_before_the_neck() {
 }
 
 #[test]
-#[ignore = "misses: the energy balance error grows steadily with the plastic work, to 4.96 % of the energy scale at failure (2 % asked): the partition volumes drift from m/rho (sum 1.064 at 6000 steps); with material_volume it is 0.82 % (next tests)"]
 fn bar_pulled_to_failure_energy_books_balance_within_2_percent() {
     check_energy_books(default_run());
 }

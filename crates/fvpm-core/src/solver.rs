@@ -1489,6 +1489,8 @@ impl Simulation {
         let mat = &p.material;
         let act = &p.active;
         let vgeo = &self.geo.volume;
+        let material_volume = self.options.material_volume;
+        let mass = &p.mass;
         p.rho
             .par_iter_mut()
             .zip(p.pressure.par_iter_mut())
@@ -1516,10 +1518,16 @@ impl Simulation {
                 *ep += r.delta_eps_p;
                 *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
                 if r.delta_eps_p > 0.0 {
-                    // the volume of the discrete stress power Σ_i V_i σ_i:L_i (S1–S2 are
-                    // conjugate with the geometric V_i, not m_i/ρ_i; they part where fixed
-                    // boxes stretch, e.g. 1.3 % of the work at ε_p = 0.2 on a 6³ cube)
-                    *wp = vgeo[i] * r.yield_stress * r.delta_eps_p;
+                    // the volume of the discrete stress power Σ_i V_i σ_i:L_i: S1–S2 are
+                    // conjugate with the geometric V_i (with `material_volume`, S2′, with
+                    // m_i/ρ_i); the two part where fixed boxes stretch, e.g. 1.3 % of the
+                    // work at ε_p = 0.2 on a 6³ cube
+                    let vol = if material_volume {
+                        mass[i] / *rho
+                    } else {
+                        vgeo[i]
+                    };
+                    *wp = vol * r.yield_stress * r.delta_eps_p;
                     if let Some(ef) =
                         m.failure_strain(material::triaxiality(*pr, von_mises(s)), *edp, 0.0)
                     {
