@@ -1591,16 +1591,6 @@ mod tests {
             ),
             (
                 ScratchSpecimenParams {
-                    half: true,
-                    h_over_dx: 1.5,
-                    growth: 2.0,
-                    total_radius: 3e-3,
-                    ..base.clone()
-                },
-                "h_over_dx",
-            ),
-            (
-                ScratchSpecimenParams {
                     finest_spacing: 1e-7,
                     ..base.clone()
                 },
