@@ -230,3 +230,70 @@ fn hertz_elastic_indentation() {
         "F / F_Hertz = {ratio:.3} at a/dx = {a_dx:.1} (tolerance 10 %)"
     );
 }
+
+/// Issue "speed against accuracy", stability where methods fail: a deep scratch (h_s =
+/// 100 µm = R/2, the large plastic strains at which the seed reports instabilities) on a
+/// coarse half model (D/5) runs to the end with no instability named, an energy-balance
+/// error within 5 %, and no spurious fracture behind the indenter: the deformed surface is
+/// found (no hole through the level set) everywhere across the groove at mid-slide, and
+/// damage deleted at most 1 % of the particles. The map over depth × resolution × CFL is
+/// `cases/stability.py` (`docs/stability.md`).
+#[test]
+fn deep_scratch_at_large_plastic_strain_stays_stable() {
+    let overrides: Vec<String> = [
+        "specimen.finest_spacing=80e-6",
+        "specimen.scratch_length=1.0e-3",
+        "specimen.half=true",
+        "indenter.start_x=0.1e-3",
+        "indenter.slide_distance=0.6e-3",
+        "indenter.depth=100e-6",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    let mut run = ScratchRun::new(&c).unwrap();
+    while !run.finished() {
+        if let Err(e) = run.step() {
+            panic!("deep scratch stopped: {e}");
+        }
+    }
+    let ind = run.case.indenter.clone();
+    let xmid = ind.start_x + 0.5 * ind.slide_distance;
+    let topo = run.topography();
+    let prof = topo.profile_at(xmid);
+    let groove = Topography::groove(&prof, run.initial_level);
+    let s = fvpm_core::io::summary(&run, groove, 0.0, 1, None);
+    let holes = prof
+        .iter()
+        .filter(|(y, z)| y.abs() <= 0.5 * s.groove_width_m && !z.is_finite())
+        .count();
+    println!(
+        "deep scratch h_s = 100 µm: {} particles, {} steps, L = {:.1} N, F = {:.1} N, energy error {:.4}, {} deleted, groove depth {:.1} µm, width {:.0} µm, {holes} profile points without a surface",
+        s.particles,
+        s.steps,
+        s.normal_load_mean_N,
+        s.tangential_force_mean_N,
+        s.energy_balance_error,
+        s.deleted_particles,
+        1e6 * s.groove_depth_m,
+        1e6 * s.groove_width_m
+    );
+    assert!(
+        s.energy_balance_error <= 0.05,
+        "energy error {}",
+        s.energy_balance_error
+    );
+    assert!(
+        s.deleted_particles as f64 <= 0.01 * s.particles as f64,
+        "{} of {} particles deleted",
+        s.deleted_particles,
+        s.particles
+    );
+    assert!(
+        s.groove_depth_m > 50e-6,
+        "groove depth {}",
+        s.groove_depth_m
+    );
+    assert_eq!(holes, 0, "the surface has holes across the groove");
+}
