@@ -126,16 +126,19 @@ def pareto(points: list[tuple[float, float]]) -> list[bool]:
     return flags
 
 
-def order(hs: list[float], qs: list[float]) -> float | None:
-    """Observed order from the three finest runs (Richardson), if they converge monotonically."""
+def order(hs: list[float], qs: list[float]) -> str:
+    """Observed order from the three finest runs, p = ln(|q3 - q2| / |q2 - q1|) / ln(h2 / h1)
+    (finest first), when the differences shrink under refinement; otherwise say so."""
     if len(qs) < 3:
-        return None
-    (h1, q1), (h2, q2), (h3, q3) = sorted(zip(hs, qs))[:3]  # finest first
+        return "needs three runs"
+    (h1, q1), (h2, q2), (h3, q3) = sorted(zip(hs, qs))[:3]
     d1, d2 = q2 - q1, q3 - q2
-    if d1 == 0 or d2 == 0 or (d1 > 0) != (d2 > 0):
-        return None
-    r = h2 / h1
-    return math.log(abs(d2 / d1)) / math.log(r)
+    if d1 == 0 or d2 == 0:
+        return "differences vanish"
+    if abs(d2) <= abs(d1) or (d1 > 0) != (d2 > 0):
+        return (f"not in the asymptotic range (finest differences {d1:+.3g}, then {d2:+.3g}: "
+                "they do not shrink under refinement)")
+    return f"{math.log(abs(d2 / d1)) / math.log(h2 / h1):.2f}"
 
 
 def main() -> int:
@@ -207,12 +210,11 @@ def main() -> int:
         if name.startswith("scratch"):
             hs = [r["h"] for r in rows]
             for k, q in [("L", 0), ("F", 1)]:
-                p = order(hs, [r["value"][q] for r in rows])
                 lines.append(f"\nObserved order of {k} (three finest runs): "
-                             + (f"{p:.2f}" if p is not None else "not monotone"))
+                             + order(hs, [r["value"][q] for r in rows]))
         if name == "hertz":
-            p = order([r["h"] for r in rows], [r["value"] for r in rows])
-            lines.append("\nObserved order of F (three finest runs): " + (f"{p:.2f}" if p is not None else "not monotone"))
+            lines.append("\nObserved order of F (three finest runs): "
+                         + order([r["h"] for r in rows], [r["value"] for r in rows]))
         lines.append("")
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "ladder.md").write_text("\n".join(lines) + "\n")

@@ -108,6 +108,9 @@ pub fn write(
         h5::attr(&g, "step", s.step)?;
         h5::attr(&g, "dt", s.dt)?;
         h5::attr(&g, "neighbour_builds", s.neighbour_builds)?;
+        // the step the energy books came alive, −1 if not yet
+        let live = s.energies_live_since.map_or(-1, |k| k as i64);
+        h5::attr(&g, "energies_live_since", live)?;
         h5::attr_str(&g, "tools", &tools)?;
         h5::attr_str(&g, "planes", &planes)?;
         let ng = s.ghost_src.len();
@@ -374,6 +377,10 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         h_build: h5::get::<f64>(&g, "h_build", &[ext]).map_err(ctx)?,
         h0: h5::get::<f64>(&g, "h0", &[ns]).map_err(ctx)?,
         deformation: unflat9(&h5::get::<f64>(&g, "deformation", &[ns, 9]).map_err(ctx)?),
+        energies_live_since: {
+            let k: i64 = h5::read_attr(&g, "energies_live_since").map_err(ctx)?;
+            u64::try_from(k).ok()
+        },
     };
 
     let gs = f

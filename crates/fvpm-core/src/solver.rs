@@ -541,7 +541,16 @@ pub struct Simulation {
     /// Geometry/neighbour rebuild counters (for reports).
     pub neighbour_builds: u64,
     had_neighbours: Vec<bool>,
+    /// The first step after which the energy books were non-zero (the balance check waits
+    /// `ENERGY_CHECK_AFTER` steps from there).
+    energies_live_since: Option<u64>,
     ghosts: Ghosts,
+    /// Particles that start exactly on a symmetry plane, with the plane (S6). Such a
+    /// particle coincides with its own image; its normal velocity is odd about the plane,
+    /// so it is held at the plane's speed and its position on the plane: left free, the
+    /// first round-off offset gives the particle–image pair a finite β (boxes that stop
+    /// being identical) and pushes them through the plane (measured on the seed case).
+    on_plane: Vec<(u32, u8)>,
     /// Half-widths at the last neighbour build (the skin test includes their growth).
     h_build: Vec<f64>,
     /// With `h_follows_stretch`: the initial half-widths h⁰ and the deformation gradients F
@@ -650,7 +659,9 @@ fn invert3(m: &Mat3) -> Option<(Mat3, f64)> {
     Some((inv, 1.0 / (fro(m) * fro(&inv))))
 }
 
-/// Steps before the energy-balance check starts.
+/// Steps the energy books must have been non-zero before the balance check starts (the
+/// work of a contact force is booked from the next step's velocities, so the first steps
+/// of a run that starts at rest, or of a tool that touches late, are all lag).
 const ENERGY_CHECK_AFTER: u64 = 50;
 
 /// Below this reciprocal condition number of M_i the gradient falls back to G_i/V_i.
@@ -786,7 +797,9 @@ impl Simulation {
             consts,
             neighbour_builds: 0,
             had_neighbours: Vec::new(),
+            energies_live_since: None,
             ghosts: Ghosts::default(),
+            on_plane: Vec::new(),
             h_build: Vec::new(),
             h0: Vec::new(),
             deformation: Vec::new(),
@@ -801,6 +814,11 @@ impl Simulation {
         for (k, pl) in sim.planes.iter().enumerate() {
             pl.validate()
                 .map_err(|why| SolverError::BadSetup(format!("symmetry plane {k}: {why}")))?;
+            for i in 0..n {
+                if pl.distance(&sim.particles.x[i]) == 0.0 {
+                    sim.on_plane.push((i as u32, k as u8));
+                }
+            }
             if let Some(i) = (0..n).find(|&i| pl.distance(&sim.particles.x[i]) < 0.0) {
                 return Err(SolverError::BadSetup(format!(
                     "particle {i} at {:?} lies behind symmetry plane {k} (the body must be on its side; a particle on the plane is shared with its image)",
@@ -821,6 +839,9 @@ impl Simulation {
         sim.energies.elastic = sim.elastic_energy();
         sim.energies.initial = sim.energies.kinetic + sim.energies.elastic;
         sim.energies.update_scale();
+        if sim.energies.scale > 0.0 {
+            sim.energies_live_since = Some(0);
+        }
         sim.dt = sim.stable_dt(sim.options.cfl);
         if let Some(dt) = sim.options.dt {
             let limit = sim.stable_dt(1.0);
@@ -1447,6 +1468,10 @@ impl Simulation {
                 [0.0; 3]
             };
         });
+        // the held normal component of particles on a symmetry plane (S6)
+        for &(i, k) in &self.on_plane {
+            self.accel[i as usize][self.planes[k as usize].axis] = 0.0;
+        }
     }
 
     fn impose_kinematics(&mut self) {
@@ -1457,6 +1482,10 @@ impl Simulation {
             Kind::Prescribed(g) => groups[*g as usize].apply(v),
             Kind::Free => {}
         });
+        for &(i, k) in &self.on_plane {
+            let pl = &self.planes[k as usize];
+            p.v[i as usize][pl.axis] = pl.velocity;
+        }
     }
 
     fn half_kick(&mut self, dt: f64) {
@@ -1572,6 +1601,7 @@ impl Simulation {
             self.step,
             self.planes.clone(),
             self.deformation.clone(),
+            self.energies_live_since,
         );
         match self.try_step() {
             Ok(()) => Ok(()),
@@ -1587,6 +1617,7 @@ impl Simulation {
                     self.step,
                     self.planes,
                     self.deformation,
+                    self.energies_live_since,
                 ) = backup;
                 self.update_geometry(true);
                 Err(e)
@@ -1617,6 +1648,10 @@ impl Simulation {
         }
         for pl in self.planes.iter_mut() {
             pl.position += dt * pl.velocity;
+        }
+        for &(i, k) in &self.on_plane {
+            let pl = &self.planes[k as usize];
+            self.particles.x[i as usize][pl.axis] = pl.position;
         }
         if step % u64::from(self.options.geometry_interval) == 0 {
             self.update_geometry(false);
@@ -1664,6 +1699,9 @@ impl Simulation {
         self.energies.kinetic = self.kinetic_energy();
         self.energies.elastic = self.elastic_energy();
         self.energies.update_scale();
+        if self.energies_live_since.is_none() && self.energies.scale > 0.0 {
+            self.energies_live_since = Some(step);
+        }
         self.check(step)?;
         self.dt = match self.options.dt {
             Some(d) => d,
@@ -1755,7 +1793,10 @@ impl Simulation {
         }
         let lim = self.options.energy_error_limit;
         // the books need a few steps to mean anything when everything starts at rest
-        if lim > 0.0 && step > ENERGY_CHECK_AFTER {
+        let live = self
+            .energies_live_since
+            .is_some_and(|s| step > s + ENERGY_CHECK_AFTER);
+        if lim > 0.0 && live {
             let err = self.energies.relative_error();
             if err > lim {
                 return Err(SolverError::EnergyDrift {

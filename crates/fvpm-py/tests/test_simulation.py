@@ -290,7 +290,9 @@ def test_arrays_are_views_refreshed_by_step() -> None:
     assert x0.base is sim or x0.base.base is sim  # the view keeps the simulation alive
     assert np.shares_memory(x0, sim.positions)
     assert np.all(v0 == 0.0)
-    sim.step(5)  # the indenter touches the surface from t = 0
+    # the sphere reaches the first particles' surface points within a few steps (no particle
+    # sits exactly under its centre)
+    sim.step(40)
     assert np.any(v0 != 0.0)  # refreshed in place
     assert np.any(x0 != kept)
     np.testing.assert_array_equal(x0, sim.positions)
@@ -457,16 +459,20 @@ def test_indenter_snapshot_is_frozen() -> None:
 
 def test_instability_raises_and_keeps_the_last_good_step() -> None:
     sim = coarse(**{"solver.max_speed_factor": 1e-6})
-    with pytest.raises(fvpm.FvpmError, match=r"numerical instability at step 1: particle \d+") as info:
-        sim.step(10)
+    # the first step that moves a particle (the sphere's first contact) trips the check
+    with pytest.raises(fvpm.FvpmError, match=r"numerical instability at step \d+: particle \d+") as info:
+        sim.step(100)
     assert isinstance(info.value, fvpm.FvpmInstabilityError)
     assert "P-wave speed" in str(info.value)
-    assert sim.steps == 0 and sim.time == 0.0
+    found = re.search(r"at step (\d+):", str(info.value))
+    assert found is not None
+    k = int(found.group(1))
+    assert sim.steps == k - 1  # the last good step is kept
     assert np.all(sim.velocities == 0.0)
     # it fails again the same way, and the state is still usable
-    with pytest.raises(fvpm.FvpmInstabilityError, match="at step 1:"):
+    with pytest.raises(fvpm.FvpmInstabilityError, match=f"at step {k}:"):
         sim.run()
-    assert sim.steps == 0
+    assert sim.steps == k - 1
 
 
 def test_instability_from_a_scripted_indenter(tmp_path: Path) -> None:

@@ -61,6 +61,8 @@ pub struct SolverState {
     pub h_build: Vec<f64>,
     pub h0: Vec<f64>,
     pub deformation: Vec<Mat3>,
+    /// The step from which the energy books were non-zero (the balance check's start).
+    pub energies_live_since: Option<u64>,
 }
 
 /// The same state borrowed from the simulation (what a checkpoint writer reads, without
@@ -96,6 +98,7 @@ pub struct StateRef<'a> {
     pub h_build: &'a [f64],
     pub h0: &'a [f64],
     pub deformation: &'a [Mat3],
+    pub energies_live_since: Option<u64>,
 }
 
 impl StateRef<'_> {
@@ -131,6 +134,7 @@ impl StateRef<'_> {
             h_build: self.h_build.to_vec(),
             h0: self.h0.to_vec(),
             deformation: self.deformation.to_vec(),
+            energies_live_since: self.energies_live_since,
         }
     }
 }
@@ -168,6 +172,7 @@ impl Simulation {
             h_build: &self.h_build,
             h0: &self.h0,
             deformation: &self.deformation,
+            energies_live_since: self.energies_live_since,
         }
     }
 
@@ -328,6 +333,7 @@ impl Simulation {
         self.h_build = s.h_build;
         self.h0 = s.h0;
         self.deformation = s.deformation;
+        self.energies_live_since = s.energies_live_since;
         self.sync_ghosts();
         // the boxes are recomputed from the positions at the start of every geometry update
         self.boxes.update(&self.ghosts.x, &self.ghosts.h);
