@@ -39,7 +39,9 @@ ROOT = Path(__file__).resolve().parent.parent
 D = 400e-6  # indenter diameter (m)
 R = 0.5 * D
 
+# CFL 0.8 throughout (the value the ladder was run with; the option study varies it)
 SCRATCH = [
+    "solver.cfl=0.8",
     "specimen.scratch_length=1.4e-3",
     "indenter.start_x=0.1e-3",
     "indenter.slide_distance=1e-3",
@@ -61,6 +63,7 @@ def hertz_runs(fine: bool) -> list[tuple[str, float, list[str]]]:
             "indenter.descent_speed=5",
             "material.strength.a=1e12",
             "solver.damage_deletion=false",
+            "solver.cfl=0.8",
         ]))
     return out
 
