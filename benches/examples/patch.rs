@@ -7,25 +7,19 @@ fn main() {
     let m: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(8);
     let corrected: bool = args.get(1).map(|s| s == "1").unwrap_or(true);
     let dx = 1e-4;
-    let mut x = Vec::new();
-    for k in 0..m {
-        for j in 0..m {
-            for i in 0..m {
-                x.push([
-                    (i as f64 + 0.5) * dx,
-                    (j as f64 + 0.5) * dx,
-                    (k as f64 + 0.5) * dx,
-                ]);
-            }
-        }
-    }
+    let side = m as f64 * dx;
+    let x = fvpm_core::scene::box_lattice([0.0; 3], [side; 3], dx, 0.75)
+        .expect("lattice")
+        .x;
     let n = x.len();
     let mut mat = Material::copper_seed();
     mat.strength.a = 1e12;
     mat.damage = None;
-    let kind = (0..n)
-        .map(|i| {
-            let c = i / (m * m);
+    let layer = |q: &[f64; 3]| (q[2] / dx).floor() as usize;
+    let kind = x
+        .iter()
+        .map(|q| {
+            let c = layer(q);
             if c == 0 || c == m - 1 {
                 Kind::Prescribed(0)
             } else {
@@ -63,12 +57,9 @@ fn main() {
     let scale = sz.abs() / (8960.0 * dx); // acceleration of one unbalanced face
     for k in 0..m {
         let mut worst = [0.0f64; 3];
-        for j in 0..m {
-            for i in 0..m {
-                let p = i + j * m + k * m * m;
-                for (w, v) in worst.iter_mut().zip(sim.particles.v[p]) {
-                    *w = w.max((v / (0.5 * dt)).abs() / scale);
-                }
+        for p in (0..n).filter(|&p| layer(&sim.particles.x[p]) == k) {
+            for (w, v) in worst.iter_mut().zip(sim.particles.v[p]) {
+                *w = w.max((v / (0.5 * dt)).abs() / scale);
             }
         }
         println!(

@@ -8,18 +8,10 @@ fn main() {
     let a: f64 = args.first().and_then(|s| s.parse().ok()).unwrap_or(90e6);
     let t_end: f64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(6e-6);
     let (dx, m) = (1e-4, 6usize);
-    let mut x = Vec::new();
-    for k in 0..m {
-        for j in 0..m {
-            for i in 0..m {
-                x.push([
-                    (i as f64 + 0.5) * dx,
-                    (j as f64 + 0.5) * dx,
-                    (k as f64 + 0.5) * dx,
-                ]);
-            }
-        }
-    }
+    let side = m as f64 * dx;
+    let x = fvpm_core::scene::box_lattice([0.0; 3], [side; 3], dx, 0.75)
+        .expect("lattice")
+        .x;
     let n = x.len();
     let mut mat = Material::copper_seed();
     mat.strength.a = a;
