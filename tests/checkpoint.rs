@@ -19,6 +19,11 @@ fn tiny_case() -> (case::Case, String) {
 
 /// [`tiny_case`] as the full model or as the half model (a symmetry plane with images).
 fn tiny_case_model(half: bool) -> (case::Case, String) {
+    tiny_case_with(half, &[])
+}
+
+/// [`tiny_case_model`] with extra overrides.
+fn tiny_case_with(half: bool, extra: &[&str]) -> (case::Case, String) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
     let text = std::fs::read_to_string(path).expect("cases/scratch.toml");
     let overrides: Vec<String> = [
@@ -34,6 +39,7 @@ fn tiny_case_model(half: bool) -> (case::Case, String) {
     .iter()
     .map(|s| s.to_string())
     .chain([format!("specimen.half={half}")])
+    .chain(extra.iter().map(|s| s.to_string()))
     .collect();
     case::parse(&text, "cases/scratch.toml", &overrides).expect("tiny case")
 }
@@ -142,8 +148,27 @@ fn resume_of_a_half_model_is_bit_identical() {
     resume_is_bit_identical(true);
 }
 
+#[test]
+fn resume_with_per_axis_boxes_is_bit_identical() {
+    // h_per_axis carries the per-axis build half-widths of the skin test
+    resume_is_bit_identical_with(
+        true,
+        &["solver.h_follows_stretch=true", "solver.h_per_axis=true"],
+        "resume-bit-identical-axes",
+    );
+}
+
 fn resume_is_bit_identical(half: bool) {
-    let (case, text) = tiny_case_model(half);
+    let name = if half {
+        "resume-bit-identical-half"
+    } else {
+        "resume-bit-identical"
+    };
+    resume_is_bit_identical_with(half, &[], name);
+}
+
+fn resume_is_bit_identical_with(half: bool, extra: &[&str], name: &str) {
+    let (case, text) = tiny_case_with(half, extra);
     let total = 120;
     let mut straight = ScratchRun::new(&case).unwrap();
     steps(&mut straight, total);
@@ -152,11 +177,7 @@ fn resume_is_bit_identical(half: bool) {
     // k = 37 is not a multiple of geometry_interval = 4: the cached geometry belongs to the
     // positions of step 36, so a resume that recomputed it from the current ones would drift
     let k = 37;
-    let dir = scratch_dir(if half {
-        "resume-bit-identical-half"
-    } else {
-        "resume-bit-identical"
-    });
+    let dir = scratch_dir(name);
     let mut first = ScratchRun::new(&case).unwrap();
     let outputs = RunOutputs::start(&dir, &first, &text).unwrap();
     steps(&mut first, k);

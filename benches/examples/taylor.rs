@@ -7,7 +7,8 @@
 //! `end=<s>` (end time), `every=<s>` (progress interval), `gi=<k>` (geometry interval), `h=<h/Δx>` (box half-width
 //! over spacing, default 0.75), `mv=1` (forces on the material volume m/ρ,
 //! `SolverOptions::material_volume`), `mirror=1` (the wall as the bar's mirror image instead of
-//! a roller layer).
+//! a roller layer), `plane=1` (the wall as a solver symmetry plane, S6), `axes=1` (per-axis box
+//! half-widths that follow the stretch, `SolverOptions::h_per_axis`; implies `h_stretch=1`).
 //! Prints one row per resolution: Δx, particles, steps, wall time, final radius and length,
 //! their errors against 7.1 mm and 21.45 mm, the energy-balance error, deleted particles,
 //! and the error that stopped the run, if any.
@@ -43,6 +44,17 @@ fn main() {
                         Wall::MirrorImage
                     } else {
                         Wall::Rollers
+                    }
+                }
+                "plane" => {
+                    if val != 0.0 {
+                        params.wall = Wall::Plane
+                    }
+                }
+                "axes" => {
+                    params.options.h_per_axis = val != 0.0;
+                    if val != 0.0 {
+                        params.options.h_follows_stretch = true;
                     }
                 }
                 _ => {

@@ -35,7 +35,7 @@ use crate::solver::state::SolverState;
 use crate::solver::{Energies, Kind, Particles, Removed, SolverError};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -123,6 +123,7 @@ pub fn write(
             None,
         )?;
         h5::put(&g, "h_build", s.h_build, &[n + ng], Some("m"))?;
+        h5::put3(&g, "h_build_axes", s.h_build_axes, "m")?;
         let ns = s.h0.len();
         h5::put(&g, "h0", s.h0, &[ns], Some("m"))?;
         h5::put(
@@ -375,6 +376,10 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         ghost_src,
         ghost_plane,
         h_build: h5::get::<f64>(&g, "h_build", &[ext]).map_err(ctx)?,
+        h_build_axes: {
+            let k = h5::rows(&g, "h_build_axes").map_err(ctx)?;
+            h5::get3(&g, "h_build_axes", k).map_err(ctx)?
+        },
         h0: h5::get::<f64>(&g, "h0", &[ns]).map_err(ctx)?,
         deformation: unflat9(&h5::get::<f64>(&g, "deformation", &[ns, 9]).map_err(ctx)?),
         energies_live_since: {

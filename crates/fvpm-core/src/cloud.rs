@@ -79,6 +79,17 @@ impl Boxes {
         }
     }
 
+    /// Recompute lo/hi in place from per-axis half-widths: lo = x − h, hi = x + h.
+    pub fn update_axes(&mut self, x: &[[f64; 3]], h: &[[f64; 3]]) {
+        let n = x.len();
+        self.lo.resize(n, [0.0; 3]);
+        self.hi.resize(n, [0.0; 3]);
+        for (((lo, hi), p), hh) in self.lo.iter_mut().zip(self.hi.iter_mut()).zip(x).zip(h) {
+            *lo = std::array::from_fn(|a| p[a] - hh[a]);
+            *hi = std::array::from_fn(|a| p[a] + hh[a]);
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.lo.len()
     }

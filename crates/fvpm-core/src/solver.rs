@@ -112,6 +112,14 @@ pub struct SolverOptions {
     /// overlapping once the spacing in some direction exceeds 2h (a lateral stretch of 2 at
     /// h = 0.75Δx): the Taylor bar's foot then opens holes. Off by default.
     pub h_follows_stretch: bool,
+    /// With `h_follows_stretch`: give each box its own half-width per axis,
+    /// h_ia = h_i⁰·√((F_i F_iᵀ)_aa), the half-extent along axis a of the particle's material
+    /// neighbourhood (H1′ in `docs/theory.md` §2), instead of the cube h_i⁰·λ_max(F_i). A
+    /// cube grown to the largest stretch spans many layers in the compressed directions (the
+    /// Taylor foot stalled at −30 % with it); axis half-widths follow a uniaxial stretch of
+    /// 10 exactly. The scalar `h_i` then reports the largest of the three (it sets the reach
+    /// of the symmetry-plane images and the contact's surface point). Off by default.
+    pub h_per_axis: bool,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
     /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
@@ -140,6 +148,7 @@ impl Default for SolverOptions {
             geometry_interval: 1,
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
+            h_per_axis: false,
             material_volume: false,
         }
     }
@@ -196,6 +205,9 @@ impl SolverOptions {
         }
         if self.geometry_interval == 0 {
             return bad("geometry_interval", 0.0, "must be at least 1");
+        }
+        if self.h_per_axis && !self.h_follows_stretch {
+            return bad("h_per_axis", 1.0, "needs h_follows_stretch = true");
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");
@@ -295,6 +307,21 @@ impl SymmetryPlane {
     }
 }
 
+/// H1′: per-axis half-widths h_a = h⁰·√((F Fᵀ)_aa), the length of row a of F times h⁰
+/// (the half-extent along axis a of the image of the material cube's face normals; for a
+/// stretch F = diag(λ) it is h⁰λ_a, for a rotation h⁰). A non-finite or zero result keeps
+/// h⁰ on that axis.
+fn axis_half_widths(h0: f64, f: &Mat3) -> [f64; 3] {
+    std::array::from_fn(|a| {
+        let s = (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt();
+        if s.is_finite() && s > 0.0 {
+            h0 * s
+        } else {
+            h0
+        }
+    })
+}
+
 /// No reflection across this axis (in [`Ghosts::plane`]).
 const NO_PLANE: u8 = u8::MAX;
 
@@ -309,6 +336,8 @@ struct Ghosts {
     x: Vec<[f64; 3]>,
     v: Vec<[f64; 3]>,
     h: Vec<f64>,
+    /// Per-axis half-widths (with `h_per_axis`; empty otherwise).
+    h3: Vec<[f64; 3]>,
     active: Vec<bool>,
 }
 
@@ -553,6 +582,8 @@ pub struct Simulation {
     on_plane: Vec<(u32, u8)>,
     /// Half-widths at the last neighbour build (the skin test includes their growth).
     h_build: Vec<f64>,
+    /// With `h_per_axis`: the per-axis half-widths at the last neighbour build.
+    h_build3: Vec<[f64; 3]>,
     /// With `h_follows_stretch`: the initial half-widths h⁰ and the deformation gradients F
     /// (empty otherwise).
     h0: Vec<f64>,
@@ -801,6 +832,7 @@ impl Simulation {
             ghosts: Ghosts::default(),
             on_plane: Vec::new(),
             h_build: Vec::new(),
+            h_build3: Vec::new(),
             h0: Vec::new(),
             deformation: Vec::new(),
         };
@@ -1015,8 +1047,8 @@ impl Simulation {
     /// the two-hop neighbourhood with one extra neighbour search per rebuild.
     fn prune_ghosts(&mut self) {
         let n = self.particles.len();
+        self.refresh_boxes();
         let g = &self.ghosts;
-        self.boxes.update(&g.x, &g.h);
         let nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
         let m = g.src.len();
         let hop1: Vec<bool> = (0..m)
@@ -1073,37 +1105,76 @@ impl Simulation {
                     }
                 }
             });
+        if self.options.h_per_axis {
+            // H1′: the real particles' axis half-widths from F; a reflection keeps them
+            g.h3.resize(m, [0.0; 3]);
+            let (h0, f) = (&self.h0, &self.deformation);
+            g.h3[..n]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, h3)| *h3 = axis_half_widths(h0[i], &f[i]));
+            let (head, tail) = g.h3.split_at_mut(n);
+            tail.par_iter_mut()
+                .zip(src.par_iter())
+                .for_each(|(h3, &s)| *h3 = head[s as usize]);
+        }
+    }
+
+    /// The boxes of the extended arrays: cubes of half-width h, or with `h_per_axis` the
+    /// per-axis half-widths (H1′).
+    fn refresh_boxes(&mut self) {
+        let g = &self.ghosts;
+        if self.options.h_per_axis {
+            self.boxes.update_axes(&g.x, &g.h3);
+        } else {
+            self.boxes.update(&g.x, &g.h);
+        }
     }
 
     fn update_geometry(&mut self, force_rebuild: bool) {
         self.sync_ghosts();
         let m = self.ghosts.x.len();
-        let rebuild = force_rebuild || self.x_build.len() != m || self.h_build.len() != m || {
-            let lim = 0.5 * self.skin;
-            let g = &self.ghosts;
-            g.x.par_iter()
-                .zip(&self.x_build)
-                .zip(&g.active)
-                .zip(g.h.par_iter().zip(&self.h_build))
-                .any(|(((x, xb), &act), (h, hb))| {
-                    // a box face moves by the centre's motion plus the half-width's change
-                    act && (0..3).any(|a| (x[a] - xb[a]).abs() + (h - hb).abs() > lim)
-                })
-        };
+        let per_axis = self.options.h_per_axis;
+        let rebuild = force_rebuild
+            || self.x_build.len() != m
+            || self.h_build.len() != m
+            || (per_axis && self.h_build3.len() != m)
+            || {
+                let lim = 0.5 * self.skin;
+                let g = &self.ghosts;
+                let hb3 = &self.h_build3;
+                g.x.par_iter()
+                    .zip(&self.x_build)
+                    .zip(&g.active)
+                    .zip(g.h.par_iter().zip(&self.h_build))
+                    .enumerate()
+                    .any(|(j, (((x, xb), &act), (h, hb)))| {
+                        // a box face moves by the centre's motion plus the half-width's change
+                        act && (0..3).any(|a| {
+                            let dh = if per_axis {
+                                (g.h3[j][a] - hb3[j][a]).abs()
+                            } else {
+                                (h - hb).abs()
+                            };
+                            (x[a] - xb[a]).abs() + dh > lim
+                        })
+                    })
+            };
         if rebuild {
             self.make_ghosts();
             self.sync_ghosts();
             if !self.ghosts.src.is_empty() {
                 self.prune_ghosts();
             }
+            self.refresh_boxes();
             let g = &self.ghosts;
-            self.boxes.update(&g.x, &g.h);
             self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
             self.x_build.clone_from(&g.x);
             self.h_build.clone_from(&g.h);
+            self.h_build3.clone_from(&g.h3);
             self.neighbour_builds += 1;
         } else {
-            self.boxes.update(&self.ghosts.x, &self.ghosts.h);
+            self.refresh_boxes();
         }
         let p = &self.particles;
         let g = &self.ghosts;
@@ -1138,6 +1209,7 @@ impl Simulation {
         let l = &self.velocity_gradient;
         let p = &mut self.particles;
         let h0 = &self.h0;
+        let per_axis = self.options.h_per_axis;
         self.deformation
             .par_iter_mut()
             .zip(p.h.par_iter_mut())
@@ -1164,7 +1236,13 @@ impl Simulation {
                 let c: Mat3 = std::array::from_fn(|a| {
                     std::array::from_fn(|b| (0..3).map(|k| f[k][a] * f[k][b]).sum())
                 });
-                let stretch = largest_eigenvalue_sym3(&c).max(0.0).sqrt();
+                let stretch = if per_axis {
+                    // H1′: the scalar reports the largest axis half-width
+                    let s3 = axis_half_widths(1.0, f);
+                    s3[0].max(s3[1]).max(s3[2])
+                } else {
+                    largest_eigenvalue_sym3(&c).max(0.0).sqrt()
+                };
                 if stretch.is_finite() && stretch > 0.0 {
                     *h = h0[i] * stretch;
                 }
@@ -1488,6 +1566,38 @@ impl Simulation {
         }
     }
 
+    /// The work done by changing a held velocity between steps (J): a caller may change a
+    /// group's values or a plane's speed between steps (a ramp, a constant true strain
+    /// rate); imposing the new value changes the kinetic energy by Σ ½m(u² − v²) over the
+    /// held components, which the boundary supplies. Zero when nothing changed (the held
+    /// components already carry their values from the end of the previous step).
+    fn held_velocity_change_work(&self) -> f64 {
+        let p = &self.particles;
+        let groups = &self.groups;
+        let mut work = det_sum(p.len(), |i| {
+            let held = |c: usize, u: f64| 0.5 * p.mass[i] * (u * u - p.v[i][c] * p.v[i][c]);
+            match (p.active[i], p.kind[i]) {
+                (true, Kind::Prescribed(k)) => {
+                    let bc = &groups[k as usize];
+                    (0..3)
+                        .filter(|&c| bc.mask[c])
+                        .map(|c| held(c, bc.velocity[c]))
+                        .sum()
+                }
+                (true, Kind::Fixed) => (0..3).map(|c| held(c, 0.0)).sum(),
+                _ => 0.0,
+            }
+        });
+        for &(i, k) in &self.on_plane {
+            let (i, pl) = (i as usize, &self.planes[k as usize]);
+            if p.active[i] {
+                let v = p.v[i][pl.axis];
+                work += 0.5 * p.mass[i] * (pl.velocity * pl.velocity - v * v);
+            }
+        }
+        work
+    }
+
     fn half_kick(&mut self, dt: f64) {
         let acc = &self.accel;
         let p = &mut self.particles;
@@ -1628,6 +1738,7 @@ impl Simulation {
     fn try_step(&mut self) -> Result<(), SolverError> {
         let dt = self.dt;
         let step = self.step + 1;
+        let held_work = self.held_velocity_change_work();
         // kick, drift
         self.half_kick(dt);
         {
@@ -1695,7 +1806,8 @@ impl Simulation {
         // books (powers at the half step, work over dt)
         self.energies.plastic_work += wp;
         self.energies.dissipated -= diss_power * dt;
-        self.energies.external_work += (contact_power + presc_power + gravity_power) * dt;
+        self.energies.external_work +=
+            (contact_power + presc_power + gravity_power) * dt + held_work;
         self.energies.kinetic = self.kinetic_energy();
         self.energies.elastic = self.elastic_energy();
         self.energies.update_scale();

@@ -58,7 +58,9 @@
 
 use crate::material::Material;
 use crate::scene::{cylinder_lattice, Axis, SceneError};
-use crate::solver::{Kind, Setup, Simulation, SolverError, SolverOptions, VelocityBc};
+use crate::solver::{
+    Kind, Setup, Simulation, SolverError, SolverOptions, SymmetryPlane, VelocityBc,
+};
 
 /// The benchmark's set-up (SI units).
 #[derive(Debug, Clone, PartialEq)]
@@ -88,6 +90,10 @@ pub enum Wall {
     /// The bar's mirror image, flying at +v0, built as particles: the doubled body is
     /// symmetric about z = 0, so the plane is an exact mirror (twice the particles).
     MirrorImage,
+    /// A symmetry plane at z = 0 (solver S6): the same exact mirror condition as
+    /// `MirrorImage`, with the images made by the solver for the particles near the wall
+    /// only.
+    Plane,
 }
 
 impl Default for TaylorParams {
@@ -203,7 +209,8 @@ impl TaylorBar {
         // n layers with (n − ½)Δx = L0 (roller wall) or nΔx = L0 (mirror image), n near the
         // requested resolution with the best area
         let mirror = p.wall == Wall::MirrorImage;
-        let shift = if mirror { 0.0 } else { 0.5 };
+        let plane = p.wall == Wall::Plane;
+        let shift = if p.wall == Wall::Rollers { 0.5 } else { 0.0 };
         let nominal = p.length / (p.radius / p.per_radius) + shift;
         let lo = (0.92 * nominal).round().max(2.0) as u64;
         let hi = ((1.08 * nominal).round() as u64).max(lo);
@@ -228,6 +235,11 @@ impl TaylorBar {
                 .map(|q| [q[0], q[1], q[2] - layers * dx])
                 .collect();
             (spec, x)
+        } else if plane {
+            // layer k at z = (k + ½)Δx, the plane at z = 0
+            let spec = cylinder_lattice(clip, layers * dx, dx, p.h_over_dx, Axis::Z)?;
+            let x = spec.x.clone();
+            (spec, x)
         } else {
             // shift by −Δx/2: layer k at z = kΔx, layer 0 on the wall
             let spec = cylinder_lattice(clip, layers * dx, dx, p.h_over_dx, Axis::Z)?;
@@ -240,12 +252,16 @@ impl TaylorBar {
         };
         let n = spec.len();
         // the impact-face layer: on the wall (roller), or the real bar's first layer (mirror)
-        let face_z = if mirror { 0.5 * dx } else { 0.0 };
+        let face_z = if p.wall == Wall::Rollers {
+            0.0
+        } else {
+            0.5 * dx
+        };
         let on_face = |q: &[f64; 3]| (q[2] - face_z).abs() < 1e-6 * dx;
         let wall_layer: Vec<usize> = (0..n).filter(|&i| on_face(&x[i])).collect();
         let kind = (0..n)
             .map(|i| {
-                if on_face(&x[i]) && !mirror {
+                if on_face(&x[i]) && p.wall == Wall::Rollers {
                     Kind::Prescribed(0)
                 } else {
                     Kind::Free
@@ -265,13 +281,22 @@ impl TaylorBar {
             material: vec![0; n],
             kind,
             materials: vec![p.material],
-            groups: if mirror {
-                Vec::new()
-            } else {
+            groups: if p.wall == Wall::Rollers {
                 vec![VelocityBc::component(2, 0.0)]
+            } else {
+                Vec::new()
             },
             tools: Vec::new(),
-            planes: Vec::new(),
+            planes: if plane {
+                vec![SymmetryPlane {
+                    axis: 2,
+                    position: 0.0,
+                    body_above: true,
+                    velocity: 0.0,
+                }]
+            } else {
+                Vec::new()
+            },
             options: p.options,
             x,
         };

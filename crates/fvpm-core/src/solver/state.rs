@@ -59,6 +59,8 @@ pub struct SolverState {
     /// Half-widths at the last rebuild (particles and images), and with
     /// `h_follows_stretch` the initial half-widths and deformation gradients (else empty).
     pub h_build: Vec<f64>,
+    /// With `h_per_axis`, the per-axis half-widths at the last rebuild (else empty).
+    pub h_build_axes: Vec<[f64; 3]>,
     pub h0: Vec<f64>,
     pub deformation: Vec<Mat3>,
     /// The step from which the energy books were non-zero (the balance check's start).
@@ -96,6 +98,7 @@ pub struct StateRef<'a> {
     pub ghost_src: &'a [u32],
     pub ghost_plane: &'a [[u8; 3]],
     pub h_build: &'a [f64],
+    pub h_build_axes: &'a [[f64; 3]],
     pub h0: &'a [f64],
     pub deformation: &'a [Mat3],
     pub energies_live_since: Option<u64>,
@@ -132,6 +135,7 @@ impl StateRef<'_> {
             ghost_src: self.ghost_src.to_vec(),
             ghost_plane: self.ghost_plane.to_vec(),
             h_build: self.h_build.to_vec(),
+            h_build_axes: self.h_build_axes.to_vec(),
             h0: self.h0.to_vec(),
             deformation: self.deformation.to_vec(),
             energies_live_since: self.energies_live_since,
@@ -170,6 +174,7 @@ impl Simulation {
             ghost_src: &self.ghosts.src,
             ghost_plane: &self.ghosts.plane,
             h_build: &self.h_build,
+            h_build_axes: &self.h_build3,
             h0: &self.h0,
             deformation: &self.deformation,
             energies_live_since: self.energies_live_since,
@@ -234,6 +239,13 @@ impl Simulation {
                     "state has {len} {what} for {n} particles and {ng} images"
                 )));
             }
+        }
+        let axes = if self.options.h_per_axis { ext } else { 0 };
+        if s.h_build_axes.len() != axes {
+            return Err(SolverError::BadSetup(format!(
+                "state has {} per-axis build half-widths, the setup {axes}",
+                s.h_build_axes.len()
+            )));
         }
         let stretch = if self.options.h_follows_stretch { n } else { 0 };
         if s.h0.len() != stretch || s.deformation.len() != stretch {
@@ -331,12 +343,13 @@ impl Simulation {
         self.ghosts.src = s.ghost_src;
         self.ghosts.plane = s.ghost_plane;
         self.h_build = s.h_build;
+        self.h_build3 = s.h_build_axes;
         self.h0 = s.h0;
         self.deformation = s.deformation;
         self.energies_live_since = s.energies_live_since;
         self.sync_ghosts();
         // the boxes are recomputed from the positions at the start of every geometry update
-        self.boxes.update(&self.ghosts.x, &self.ghosts.h);
+        self.refresh_boxes();
         Ok(())
     }
 }
