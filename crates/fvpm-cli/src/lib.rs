@@ -1,6 +1,7 @@
 //! The fvpm command-line interface: a thin front end over `fvpm-core` (no physics here).
 //!
-//! `fvpm CASE.toml` (or `fvpm run CASE.toml`) runs a scratch case and writes its outputs;
+//! `fvpm CASE.toml` (or `fvpm run CASE.toml`) runs a case (a scratch case, or a general
+//! scene with `scene = "general"`) and writes its outputs;
 //! `fvpm check CASE.toml` validates it and prints what it implies; `fvpm resume
 //! DIR/checkpoint.h5` continues a run from its checkpoint. Exit codes: 0 done,
 //! 2 bad input, 3 numerical instability, 1 other errors.
@@ -11,10 +12,12 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use fvpm_core::case::{self, LoadedCase};
+use fvpm_core::case::{self, AnyCase, LoadedCase};
 use fvpm_core::checkpoint::{self, CheckpointError};
 use fvpm_core::output::RunOutputs;
 use fvpm_core::scratch::ScratchRun;
+
+mod general;
 
 /// Exit code for a bad case or bad arguments.
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -37,19 +40,19 @@ struct Cli {
 }
 
 #[derive(clap::Args, Debug, Clone, Default)]
-struct Common {
+pub(crate) struct Common {
     /// Output folder (overrides the case's output.dir).
     #[arg(long, global = true)]
-    out: Option<PathBuf>,
+    pub(crate) out: Option<PathBuf>,
     /// Number of threads (default: all cores).
     #[arg(long, global = true)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// Override a case value, e.g. --set indenter.depth=20e-6 (repeatable).
     #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    pub(crate) set: Vec<String>,
     /// No progress output.
     #[arg(long, global = true)]
-    quiet: bool,
+    pub(crate) quiet: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -114,16 +117,18 @@ where
             }
         };
     }
-    let loaded = match case::load(&path, &cli.common.set) {
+    let loaded = match case::load_any(&path, &cli.common.set) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("fvpm: {e}");
             return EXIT_BAD_INPUT;
         }
     };
-    let result = match cmd {
-        "check" => check(&loaded),
-        _ => run(&loaded, &cli.common),
+    let result = match (cmd, &loaded) {
+        ("check", AnyCase::Scratch(l)) => check(l),
+        (_, AnyCase::Scratch(l)) => run(l, &cli.common),
+        ("check", AnyCase::General(l)) => general::check(l),
+        (_, AnyCase::General(l)) => general::run(l, &cli.common),
     };
     match result {
         Ok(code) => code,
@@ -141,41 +146,60 @@ fn build(loaded: &LoadedCase) -> std::result::Result<ScratchRun, i32> {
     })
 }
 
-fn check(loaded: &LoadedCase) -> Result<i32> {
+/// A run built and probed for `check`.
+pub(crate) struct Probed<R> {
+    pub(crate) run: R,
+    /// The first time step (s).
+    pub(crate) dt: f64,
+    pub(crate) setup_s: f64,
+    pub(crate) per_step: f64,
+}
+
+/// Build a run (timed) and probe 5 steps for the cost per step; the exit code of a failed
+/// build or probe step.
+pub(crate) fn probe<R: Stepper>(
+    build: impl FnOnce() -> std::result::Result<R, i32>,
+) -> std::result::Result<Probed<R>, i32> {
     let t0 = Instant::now();
-    let mut run = match build(loaded) {
-        Ok(r) => r,
-        Err(code) => return Ok(code),
-    };
+    let mut run = build()?;
+    let dt = run.sim().dt;
     let setup_s = t0.elapsed().as_secs_f64();
-    let dt = run.sim.dt;
-    let end = run.end_time();
-    let est_steps = (end / dt).ceil();
-    // a short probe for the cost per step
     let t1 = Instant::now();
     let probe = 5;
     for _ in 0..probe {
-        if let Err(e) = run.step() {
+        if run.finished() {
+            break;
+        }
+        if let Err(e) = run.advance() {
             println!("probe step failed: {e}");
-            return Ok(EXIT_INSTABILITY);
+            return Err(EXIT_INSTABILITY);
         }
     }
-    let per_step = t1.elapsed().as_secs_f64() / probe as f64;
-    let n = run.stats.count;
-    println!("case            {}", loaded.file.display());
-    println!("particles       {n} ({} fixed)", run.stats.fixed);
-    println!("{}", run.stats);
-    println!("time step       {dt:.3e} s (CFL {})", run.sim.options.cfl);
+    Ok(Probed {
+        run,
+        dt,
+        setup_s,
+        per_step: t1.elapsed().as_secs_f64() / probe as f64,
+    })
+}
+
+/// The time step, end time and step count lines of `check`; the estimated steps.
+pub(crate) fn print_steps<R: Stepper>(run: &R, dt: f64) -> f64 {
+    let end = run.end_time();
+    let est_steps = (end / dt).ceil();
+    println!("time step       {dt:.3e} s (CFL {})", run.sim().options.cfl);
     println!("end time        {end:.3e} s");
     println!("steps           ~{est_steps:.0}");
-    println!(
-        "memory          ~{:.0} MB",
-        (n as f64 * 600.0 + run.sim.neighbours().index.len() as f64 * 48.0) / 1e6
-    );
-    let o = &run.case.output;
-    let (snap_bytes, ck_bytes) = RunOutputs::size_estimates(n, run.sim.neighbours().index.len());
-    let snapshots = if o.snapshot_interval > 0.0 {
-        (end / o.snapshot_interval).floor() + 2.0
+    est_steps
+}
+
+/// The snapshot line of `check`.
+pub(crate) fn print_snapshots<R: Stepper>(run: &R, snapshot_interval: f64) {
+    let sim = run.sim();
+    let (snap_bytes, _) =
+        RunOutputs::size_estimates(sim.particles.len(), sim.neighbours().index.len());
+    let snapshots = if snapshot_interval > 0.0 {
+        (run.end_time() / snapshot_interval).floor() + 2.0
     } else {
         2.0
     };
@@ -183,7 +207,43 @@ fn check(loaded: &LoadedCase) -> Result<i32> {
         "snapshots       {snapshots:.0} × ~{:.1} MB (particles_NNNN.h5)",
         snap_bytes as f64 / 1e6
     );
+}
+
+/// The cost lines of `check`.
+pub(crate) fn print_cost(setup_s: f64, per_step: f64, est_steps: f64) {
+    println!("set-up          {setup_s:.2} s");
+    println!(
+        "expected run    ~{:.0} s ({:.2} ms per step on {} threads)",
+        per_step * est_steps,
+        1e3 * per_step,
+        rayon::current_num_threads()
+    );
+}
+
+fn check(loaded: &LoadedCase) -> Result<i32> {
+    let Probed {
+        run,
+        dt,
+        setup_s,
+        per_step,
+    } = match probe(|| build(loaded)) {
+        Ok(p) => p,
+        Err(code) => return Ok(code),
+    };
+    let end = run.end_time();
+    let n = run.stats.count;
+    println!("case            {}", loaded.file.display());
+    println!("particles       {n} ({} fixed)", run.stats.fixed);
+    println!("{}", run.stats);
+    let est_steps = print_steps(&run, dt);
+    println!(
+        "memory          ~{:.0} MB",
+        (n as f64 * 600.0 + run.sim.neighbours().index.len() as f64 * 48.0) / 1e6
+    );
+    let o = &run.case.output;
+    print_snapshots(&run, o.snapshot_interval);
     if o.checkpoint_interval > 0.0 {
+        let (_, ck_bytes) = RunOutputs::size_estimates(n, run.sim.neighbours().index.len());
         println!(
             "checkpoints     ~{:.0} writes of ~{:.1} MB (checkpoint.h5, each replacing the last)",
             (end / o.checkpoint_interval).floor(),
@@ -192,13 +252,7 @@ fn check(loaded: &LoadedCase) -> Result<i32> {
     } else {
         println!("checkpoints     none (output.checkpoint_interval = 0)");
     }
-    println!("set-up          {setup_s:.2} s");
-    println!(
-        "expected run    ~{:.0} s ({:.2} ms per step on {} threads)",
-        per_step * est_steps,
-        1e3 * per_step,
-        rayon::current_num_threads()
-    );
+    print_cost(setup_s, per_step, est_steps);
     Ok(0)
 }
 
@@ -243,96 +297,191 @@ fn resume(path: &Path, common: &Common) -> Result<i32> {
     drive(run, outputs, common, t0)
 }
 
-/// The time loop shared by `run` and `resume`: steps, scheduled outputs, progress, results.
-fn drive(
-    mut run: ScratchRun,
-    mut outputs: RunOutputs,
-    common: &Common,
-    t0: Instant,
-) -> Result<i32> {
-    let dir = outputs.dir.clone();
-    let end = run.end_time();
-    let n = run.stats.count;
-    if !common.quiet {
-        eprintln!(
-            "fvpm: {} particles, dt {:.3e} s, ~{:.0} steps to t = {:.3e} s → {}",
-            n,
-            run.sim.dt,
-            (end - run.sim.time) / run.sim.dt,
+/// Progress on stderr: a bar on a terminal, else a line every 10 s (nothing when quiet).
+pub(crate) struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    quiet: bool,
+    last_log: Instant,
+    time0: f64,
+    end: f64,
+}
+
+impl Progress {
+    /// Progress of a run from simulated time `time0` (a resumed run starts part-way: its
+    /// rate and ETA count from there) to `end`.
+    pub(crate) fn new(quiet: bool, time0: f64, end: f64) -> Self {
+        let tty = std::io::stderr().is_terminal() && !quiet;
+        let bar = tty.then(|| {
+            let b = indicatif::ProgressBar::new(1000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:30}] {percent}% ETA {eta} {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_position((time0 / end * 1000.0) as u64);
+            b.reset_eta();
+            b
+        });
+        Progress {
+            bar,
+            quiet,
+            last_log: Instant::now(),
+            time0,
             end,
-            dir.display()
-        );
-    }
-    let tty = std::io::stderr().is_terminal() && !common.quiet;
-    let bar = if tty {
-        let b = indicatif::ProgressBar::new(1000);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {percent}% ETA {eta} {msg}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        // a resumed run starts part-way: its rate and ETA count from here
-        b.set_position((run.sim.time / end * 1000.0) as u64);
-        b.reset_eta();
-        Some(b)
-    } else {
-        None
-    };
-    let mut last_log = Instant::now();
-    let (step0, time0) = (run.sim.step, run.sim.time);
-    let mut failure = None;
-    while !run.finished() {
-        if let Err(e) = run.step() {
-            failure = Some(e.to_string());
-            break;
         }
-        outputs
-            .after_step(&run, t0.elapsed().as_secs_f64())
-            .with_context(|| format!("writing outputs into {}", dir.display()))?;
-        let frac = run.sim.time / end;
-        let wall = t0.elapsed().as_secs_f64();
-        let (l, f, _) = run.loads();
-        let msg = format!(
-            "step {} t {:.3e} s {:.0} steps/s L {:.3} N F {:.3} N",
-            run.sim.step,
-            run.sim.time,
-            (run.sim.step - step0) as f64 / wall.max(1e-9),
-            l,
-            f
-        );
-        if let Some(b) = &bar {
+    }
+
+    /// After a step at simulated time `time`, `wall` s into the run; `msg` is only built
+    /// when shown.
+    pub(crate) fn update(&mut self, time: f64, wall: f64, msg: impl FnOnce() -> String) {
+        let frac = time / self.end;
+        if let Some(b) = &self.bar {
             b.set_position((frac * 1000.0) as u64);
-            b.set_message(msg);
-        } else if !common.quiet && last_log.elapsed().as_secs_f64() >= 10.0 {
-            let done = (run.sim.time - time0) / (end - time0).max(1e-300);
+            b.set_message(msg());
+        } else if !self.quiet && self.last_log.elapsed().as_secs_f64() >= 10.0 {
+            let done = (time - self.time0) / (self.end - self.time0).max(1e-300);
             let eta = if done > 0.0 {
                 wall * (1.0 - done) / done
             } else {
                 f64::NAN
             };
-            eprintln!("fvpm: {:5.1}% {msg} ETA {eta:.0} s", 100.0 * frac);
-            last_log = Instant::now();
+            eprintln!("fvpm: {:5.1}% {} ETA {eta:.0} s", 100.0 * frac, msg());
+            self.last_log = Instant::now();
         }
     }
-    if let Some(b) = &bar {
-        b.finish_and_clear();
+
+    pub(crate) fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
     }
-    let wall = t0.elapsed().as_secs_f64();
-    let summary = outputs
-        .finish(&run, wall, failure.clone())
-        .with_context(|| format!("writing the results into {}", dir.display()))?;
-    if let Some(e) = failure {
-        eprintln!("fvpm: stopped: {e}");
+}
+
+/// A run the time loop can drive: a scratch or a general run.
+pub(crate) trait Stepper {
+    fn sim(&self) -> &fvpm_core::solver::Simulation;
+    fn end_time(&self) -> f64;
+    fn finished(&self) -> bool;
+    fn advance(&mut self) -> std::result::Result<(), fvpm_core::solver::SolverError>;
+    /// The run's own numbers for the progress line.
+    fn status(&self) -> String;
+}
+
+/// [`Stepper`] for a run type with `sim`, `end_time`, `finished` and `step`, and its
+/// progress numbers.
+macro_rules! stepper {
+    ($t:ty, $status:expr) => {
+        impl Stepper for $t {
+            fn sim(&self) -> &fvpm_core::solver::Simulation {
+                &self.sim
+            }
+            fn end_time(&self) -> f64 {
+                <$t>::end_time(self)
+            }
+            fn finished(&self) -> bool {
+                <$t>::finished(self)
+            }
+            fn advance(&mut self) -> std::result::Result<(), fvpm_core::solver::SolverError> {
+                self.step()
+            }
+            fn status(&self) -> String {
+                let status: fn(&$t) -> String = $status;
+                status(self)
+            }
+        }
+    };
+}
+
+stepper!(ScratchRun, |run| {
+    let (l, f, _) = run.loads();
+    format!("L {l:.3} N F {f:.3} N")
+});
+
+stepper!(fvpm_core::general_run::GeneralRun, |run| {
+    let e = &run.sim.energies;
+    format!("KE {:.3e} J balance {:.1e}", e.kinetic, e.relative_error())
+});
+
+/// Steps `run` to its end with progress on stderr, calling `after_step(run, wall)` after
+/// each step for the scheduled outputs. Returns the failure that stopped it, if any.
+pub(crate) fn time_loop<R: Stepper>(
+    run: &mut R,
+    common: &Common,
+    dir: &Path,
+    t0: Instant,
+    mut after_step: impl FnMut(&R, f64) -> Result<()>,
+) -> Result<Option<String>> {
+    let (time0, step0, end) = (run.sim().time, run.sim().step, run.end_time());
+    if !common.quiet {
+        let sim = run.sim();
         eprintln!(
-            "fvpm: outputs up to the last good step are in {}",
+            "fvpm: {} particles, dt {:.3e} s, ~{:.0} steps to t = {:.3e} s → {}",
+            sim.particles.len(),
+            sim.dt,
+            (end - time0) / sim.dt,
+            end,
             dir.display()
         );
-        return Ok(EXIT_INSTABILITY);
     }
-    if !common.quiet {
-        eprintln!(
-            "fvpm: done in {wall:.1} s: L = {:.3} ± {:.3} N, F = {:.3} ± {:.3} N, groove depth {:.2} µm, width {:.1} µm, pile-up {:.2} µm, {} deleted → {}",
+    let mut progress = Progress::new(common.quiet, time0, end);
+    let mut failure = None;
+    while !run.finished() {
+        if let Err(e) = run.advance() {
+            failure = Some(e.to_string());
+            break;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        after_step(run, wall).with_context(|| format!("writing outputs into {}", dir.display()))?;
+        progress.update(run.sim().time, wall, || {
+            let sim = run.sim();
+            format!(
+                "step {} t {:.3e} s {:.0} steps/s {}",
+                sim.step,
+                sim.time,
+                (sim.step - step0) as f64 / wall.max(1e-9),
+                run.status()
+            )
+        });
+    }
+    progress.finish();
+    Ok(failure)
+}
+
+/// Say where the outputs of a failed run are; the exit code.
+pub(crate) fn report_failure(failure: &str, dir: &Path) -> i32 {
+    eprintln!("fvpm: stopped: {failure}");
+    eprintln!(
+        "fvpm: outputs up to the last good step are in {}",
+        dir.display()
+    );
+    EXIT_INSTABILITY
+}
+
+/// The outputs of a run of type `R`: written after each step and at the end.
+pub(crate) trait Outputs<R> {
+    fn dir(&self) -> PathBuf;
+    fn after_step(&mut self, run: &R, wall: f64) -> std::io::Result<()>;
+    /// The final outputs; the line that reports the results.
+    fn finish(&mut self, run: &R, wall: f64, failure: Option<String>) -> std::io::Result<String>;
+}
+
+impl Outputs<ScratchRun> for RunOutputs {
+    fn dir(&self) -> PathBuf {
+        self.dir.clone()
+    }
+    fn after_step(&mut self, run: &ScratchRun, wall: f64) -> std::io::Result<()> {
+        RunOutputs::after_step(self, run, wall).map(|_| ())
+    }
+    fn finish(
+        &mut self,
+        run: &ScratchRun,
+        wall: f64,
+        failure: Option<String>,
+    ) -> std::io::Result<String> {
+        let summary = RunOutputs::finish(self, run, wall, failure)?;
+        Ok(format!(
+            "L = {:.3} ± {:.3} N, F = {:.3} ± {:.3} N, groove depth {:.2} µm, width {:.1} µm, pile-up {:.2} µm, {} deleted",
             summary.normal_load_mean_N,
             summary.normal_load_std_N,
             summary.tangential_force_mean_N,
@@ -340,9 +489,33 @@ fn drive(
             summary.groove_depth_m * 1e6,
             summary.groove_width_m * 1e6,
             summary.pileup_height_m * 1e6,
-            summary.deleted_particles,
-            dir.display()
-        );
+            summary.deleted_particles
+        ))
+    }
+}
+
+/// Steps, scheduled outputs, progress and results of any run: shared by `run` and
+/// `resume` of both kinds of case.
+pub(crate) fn drive<R: Stepper, O: Outputs<R>>(
+    mut run: R,
+    mut outputs: O,
+    common: &Common,
+    t0: Instant,
+) -> Result<i32> {
+    let dir = outputs.dir();
+    let failure = time_loop(&mut run, common, &dir, t0, |run, wall| {
+        outputs.after_step(run, wall)?;
+        Ok(())
+    })?;
+    let wall = t0.elapsed().as_secs_f64();
+    let done = outputs
+        .finish(&run, wall, failure.clone())
+        .with_context(|| format!("writing the results into {}", dir.display()))?;
+    if let Some(e) = failure {
+        return Ok(report_failure(&e, &dir));
+    }
+    if !common.quiet {
+        eprintln!("fvpm: done in {wall:.1} s: {done} → {}", dir.display());
     }
     Ok(0)
 }

@@ -348,3 +348,65 @@ fn resume_rejects_bad_checkpoints_with_exit_code_2() {
         assert!(t.elapsed() < Duration::from_secs(30));
     }
 }
+
+fn validation_case(name: &str) -> String {
+    format!(
+        "{}/../../cases/validation/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+#[test]
+fn general_cases_run_and_the_bad_one_exits_2() {
+    // a general scene runs through the same CLI: a short wave_speed run writes its files
+    let dir = fresh_dir("general-wave");
+    let args: Vec<String> = [
+        "run",
+        &validation_case("wave_speed.toml"),
+        "--set",
+        "end_time=2e-7",
+        "--set",
+        "output.snapshot_interval=1e-7",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let o = command(&args, &dir, None).output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for f in ["case.toml", "history.csv", "summary.json", "particles.xdmf"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let xdmf = read(&dir.join("particles.xdmf"));
+    assert!(
+        !xdmf.contains("indenter") && xdmf.matches("<Time ").count() == 3,
+        "{xdmf}"
+    );
+    let s: serde_json::Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();
+    assert_eq!(s["particles"], 720);
+    assert!((s["time_s"].as_f64().unwrap() - 2e-7).abs() < 1e-18);
+    let snap = snapshot::read_snapshot(&dir.join("particles_0002.h5")).unwrap();
+    assert_eq!(snap.positions.len(), 720);
+    assert!(
+        snap.indenter_centre[0].is_nan(),
+        "no indenter in a general scene"
+    );
+    assert!((snap.time - 2e-7).abs() < 1e-18);
+    // a fixed time step above the CFL limit: check and run exit 2 with the named error
+    for cmd in ["check", "run"] {
+        let dir = fresh_dir(&format!("general-cfl-{cmd}"));
+        let args = vec![cmd.to_string(), validation_case("cfl_rejected.toml")];
+        let o = command(&args, &dir, None).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{cmd}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("cfl_rejected.toml") && err.contains("exceeds the stability limit"),
+            "{err}"
+        );
+        assert!(!dir.exists(), "a bad case writes nothing");
+    }
+}

@@ -162,18 +162,85 @@ pub struct LoadedCase {
 impl LoadedCase {
     /// Output folder: `out` if given, else the case's `output.dir` relative to the file.
     pub fn output_dir(&self, out: Option<&Path>) -> PathBuf {
-        match out {
-            Some(p) => p.to_path_buf(),
-            None => {
-                let d = &self.case.output.dir;
-                if d.is_absolute() {
-                    d.clone()
-                } else {
-                    self.file.parent().unwrap_or(Path::new(".")).join(d)
-                }
-            }
-        }
+        resolve_output_dir(&self.file, &self.case.output.dir, out)
     }
+}
+
+/// Output folder of a case file: `out` if given, else `dir` (absolute, or relative to the
+/// folder of `file`).
+pub fn resolve_output_dir(file: &Path, dir: &Path, out: Option<&Path>) -> PathBuf {
+    match out {
+        Some(p) => p.to_path_buf(),
+        None if dir.is_absolute() => dir.to_path_buf(),
+        None => file.parent().unwrap_or(Path::new(".")).join(dir),
+    }
+}
+
+/// A case of either kind, as read from a file (see [`load_any`]).
+#[derive(Debug, Clone)]
+pub enum AnyCase {
+    /// No top-level `scene` key: a scratch case ([`Case`]).
+    Scratch(LoadedCase),
+    /// `scene = "general"`: a general scene ([`crate::general::GeneralCase`]).
+    General(crate::general::LoadedGeneral),
+}
+
+/// Read a case file of either kind: the top-level key `scene` selects it (absent: the
+/// scratch format, `"general"`: a general scene). Overrides, parsing and validation as
+/// in [`load`].
+pub fn load_any(path: &Path, overrides: &[String]) -> Result<AnyCase, CaseError> {
+    let (file, text) = read_text(path)?;
+    parse_any(&text, &file, overrides).map(|parsed| match parsed {
+        ParsedCase::Scratch(case, text) => AnyCase::Scratch(LoadedCase {
+            case,
+            file: path.to_path_buf(),
+            text,
+        }),
+        ParsedCase::General(case, text) => AnyCase::General(crate::general::LoadedGeneral {
+            case,
+            file: path.to_path_buf(),
+            text,
+        }),
+    })
+}
+
+/// A parsed and validated case of either kind, with its effective text.
+#[derive(Debug, Clone)]
+pub enum ParsedCase {
+    Scratch(Case, String),
+    General(crate::general::GeneralCase, String),
+}
+
+/// Parse and validate case text of either kind (see [`load_any`]).
+pub fn parse_any(text: &str, file: &str, overrides: &[String]) -> Result<ParsedCase, CaseError> {
+    let (table, effective) = effective_text(text, file, overrides)?;
+    match table.get("scene") {
+        None => {
+            let case: Case = deserialize(&effective, file, overrides)?;
+            case.validate(file)?;
+            Ok(ParsedCase::Scratch(case, effective))
+        }
+        Some(toml::Value::String(s)) if s == "general" => {
+            let case: crate::general::GeneralCase = deserialize(&effective, file, overrides)?;
+            case.validate(file)?;
+            Ok(ParsedCase::General(case, effective))
+        }
+        Some(other) => Err(CaseError::Invalid {
+            file: file.to_string(),
+            key: "scene".into(),
+            value: other.to_string(),
+            why: "must be \"general\" (leave it out for a scratch case)".into(),
+        }),
+    }
+}
+
+fn read_text(path: &Path) -> Result<(String, String), CaseError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    Ok((file, text))
 }
 
 /// Read, override, parse and validate a case file.
@@ -181,11 +248,7 @@ impl LoadedCase {
 /// `overrides` are `key.path=value` items (`value` in TOML syntax, bare words taken as
 /// strings), applied before parsing so that they are checked like the file itself.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedCase, CaseError> {
-    let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
-        file: file.clone(),
-        source,
-    })?;
+    let (file, text) = read_text(path)?;
     parse(&text, &file, overrides).map(|(case, text)| LoadedCase {
         case,
         file: path.to_path_buf(),
@@ -195,36 +258,56 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedCase, CaseError> 
 
 /// Parse and validate case text (see [`load`]); returns the case and the effective text.
 pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<(Case, String), CaseError> {
+    let (_, effective) = effective_text(text, file, overrides)?;
+    let case: Case = deserialize(&effective, file, overrides)?;
+    case.validate(file)?;
+    Ok((case, effective))
+}
+
+/// The file's text as a TOML table with the overrides applied, and the effective text
+/// (the file's own text when there are no overrides).
+fn effective_text(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<(toml::Table, String), CaseError> {
     // first pass on the file's own text so that errors point at its lines
     let mut value: toml::Table = toml::from_str(text).map_err(|e| CaseError::Parse {
         file: file.to_string(),
         message: e.to_string(),
     })?;
-    let effective = if overrides.is_empty() {
-        text.to_string()
-    } else {
-        for item in overrides {
-            apply_override(&mut value, item).map_err(|why| CaseError::Override {
-                file: file.to_string(),
-                item: item.clone(),
-                why,
-            })?;
-        }
-        toml::to_string(&value).map_err(|e| CaseError::Parse {
+    if overrides.is_empty() {
+        return Ok((value, text.to_string()));
+    }
+    for item in overrides {
+        apply_override(&mut value, item).map_err(|why| CaseError::Override {
             file: file.to_string(),
-            message: e.to_string(),
-        })?
-    };
-    let case: Case = toml::from_str(&effective).map_err(|e| CaseError::Parse {
+            item: item.clone(),
+            why,
+        })?;
+    }
+    let effective = toml::to_string(&value).map_err(|e| CaseError::Parse {
+        file: file.to_string(),
+        message: e.to_string(),
+    })?;
+    Ok((value, effective))
+}
+
+/// Deserialise the effective text strictly; the error names the file (and says when the
+/// overrides were applied, since the lines are then those of the rewritten text).
+fn deserialize<T: serde::de::DeserializeOwned>(
+    effective: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<T, CaseError> {
+    toml::from_str(effective).map_err(|e| CaseError::Parse {
         file: if overrides.is_empty() {
             file.to_string()
         } else {
             format!("{file} (after --set overrides)")
         },
         message: e.to_string(),
-    })?;
-    case.validate(file)?;
-    Ok((case, effective))
+    })
 }
 
 fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), String> {
@@ -244,18 +327,52 @@ fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut cur = table;
     for (k, part) in parts.iter().enumerate() {
+        let (name, index) = split_index(part)?;
         if k + 1 == parts.len() {
-            cur.insert(part.to_string(), value);
+            if index.is_some() {
+                return Err(format!("`{part}`: give the whole array of the last key"));
+            }
+            cur.insert(name.to_string(), value);
             return Ok(());
         }
         let entry = cur
-            .entry(part.to_string())
+            .entry(name.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = match index {
+            None => entry,
+            // an entry of an array of tables, e.g. `body[0].spacing`
+            Some(i) => {
+                let array = entry
+                    .as_array_mut()
+                    .ok_or_else(|| format!("`{name}` is not an array"))?;
+                let len = array.len();
+                array
+                    .get_mut(i)
+                    .ok_or_else(|| format!("`{part}`: `{name}` has {len} entries"))?
+            }
+        };
+        if entry.is_array() {
+            return Err(format!(
+                "`{part}` is an array of tables: name an entry, e.g. `{part}[0]`"
+            ));
+        }
         cur = entry
             .as_table_mut()
             .ok_or_else(|| format!("`{part}` is not a table"))?;
     }
     Ok(())
+}
+
+/// `name[i]` → (name, Some(i)); `name` → (name, None).
+fn split_index(part: &str) -> Result<(&str, Option<usize>), String> {
+    let Some((name, rest)) = part.split_once('[') else {
+        return Ok((part, None));
+    };
+    let index = rest
+        .strip_suffix(']')
+        .and_then(|i| i.parse::<usize>().ok())
+        .ok_or_else(|| format!("`{part}`: expected name[index]"))?;
+    Ok((name, Some(index)))
 }
 
 impl Case {

@@ -441,6 +441,7 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
                 particles: counts[i] as usize,
             })
             .collect(),
+        indenter: true,
     };
     let outputs = RunOutputs {
         dir,

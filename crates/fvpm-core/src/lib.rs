@@ -15,7 +15,9 @@
 //! - [`solver`]: the explicit updated-Lagrangian scheme; [`solver::state`] captures and
 //!   restores its complete dynamic state.
 //! - [`contact`], [`scene`], [`scratch`]: rigid tools, the hull specimen, the scratch driver.
-//! - [`case`]: strict TOML cases.
+//! - [`case`]: strict TOML cases, of either kind ([`case::load_any`]);
+//!   [`general`]: the general scene vocabulary (bodies, held regions, tools, planes) and
+//!   the set-up it describes; [`general_run`]: its driver and outputs.
 //! - [`io`]: CSV/JSON/PNG results and atomic writes; `h5` (private): HDF5 plumbing;
 //!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar; [`checkpoint`]: checkpoint files;
 //!   [`output`]: the output schedule of a run (snapshots, checkpoints, final results).
@@ -26,6 +28,8 @@ pub mod checkpoint;
 pub mod cloud;
 pub mod contact;
 pub mod error;
+pub mod general;
+pub mod general_run;
 pub mod geometry;
 pub(crate) mod h5;
 pub mod io;

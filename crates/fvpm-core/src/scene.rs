@@ -1334,6 +1334,39 @@ pub fn cylinder_lattice(
     primitive(x, h_over_dx * dx, dx)
 }
 
+/// The clip radius of a [`cylinder_lattice`] cross-section and its column count N_col:
+/// between the last kept ring of columns (centres ((i + ½)Δx, (j + ½)Δx)) and the next one,
+/// keeping as many whole rings of equal distance from the axis as bring the section's cell
+/// area N_colΔx² nearest to π radius² (the Taylor bar's section, [`crate::taylor`]).
+pub fn equal_area_clip(radius: f64, dx: f64) -> (f64, f64) {
+    let target = std::f64::consts::PI * radius * radius / (dx * dx);
+    let m = (radius / dx).ceil() as i64 + 2;
+    let mut rings: Vec<f64> = Vec::new();
+    for i in 0..m {
+        for j in 0..m {
+            rings.push((((i as f64 + 0.5) * dx).powi(2) + ((j as f64 + 0.5) * dx).powi(2)).sqrt());
+        }
+    }
+    rings.sort_by(f64::total_cmp);
+    // one quadrant: 4 columns per entry
+    let mut best = (f64::INFINITY, rings[0], 0.0);
+    let mut k = 0;
+    while k < rings.len() {
+        let mut e = k;
+        while e + 1 < rings.len() && rings[e + 1] - rings[k] < 1e-9 * dx {
+            e += 1;
+        }
+        let count = 4.0 * (e + 1) as f64;
+        let next = rings.get(e + 1).copied().unwrap_or(rings[e] + dx);
+        let miss = (count - target).abs();
+        if miss < best.0 {
+            best = (miss, 0.5 * (rings[e] + next), count);
+        }
+        k = e + 1;
+    }
+    (best.1, best.2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -26,6 +26,10 @@
 //! | `/indenter/load` | (1, 3) f64 | N | (L, F, lateral) = (force_z, −force_x, force_y) |
 //! | `/indenter/topology` | (1, 1) u64 | 1 | 0 |
 //!
+//! The `indenter` group is written for scratch runs only; the snapshots of a general scene
+//! ([`crate::general_run`], [`Shot`] without an indenter) have the particles alone, and
+//! their sidecar lists only the `particles` collection.
+//!
 //! Every slot is written, deleted particles included (`active` = 0), so that arrays keep
 //! their length and ids through a run; in ParaView a Threshold on `active` hides them.
 //!
@@ -39,6 +43,7 @@ use std::path::{Path, PathBuf};
 
 use crate::h5;
 use crate::scratch::ScratchRun;
+use crate::solver::Simulation;
 
 /// File name of the XDMF sidecar of a series.
 pub const XDMF_NAME: &str = "particles.xdmf";
@@ -61,6 +66,8 @@ pub struct SeriesEntry {
 pub struct Series {
     pub dir: PathBuf,
     pub entries: Vec<SeriesEntry>,
+    /// The snapshots have an `indenter` group (listed in the sidecar).
+    pub indenter: bool,
 }
 
 impl Series {
@@ -69,6 +76,7 @@ impl Series {
         Series {
             dir: dir.to_path_buf(),
             entries: Vec::new(),
+            indenter: true,
         }
     }
 
@@ -76,19 +84,27 @@ impl Series {
     /// the sidecar. A state already written last (same step) is not written again. Returns
     /// the snapshot's path.
     pub fn write(&mut self, run: &ScratchRun, case_text: &str) -> std::io::Result<PathBuf> {
+        self.write_shot(&Shot::of_scratch(run), case_text)
+    }
+
+    /// [`Series::write`] for any run: the snapshot shows `shot`. A series whose shots have
+    /// no indenter lists only the particles in its sidecar.
+    pub fn write_shot(&mut self, shot: &Shot, case_text: &str) -> std::io::Result<PathBuf> {
+        let sim = shot.sim;
         if let Some(last) = self.entries.last() {
-            if last.step == run.sim.step && last.time == run.sim.time {
+            if last.step == sim.step && last.time == sim.time {
                 return Ok(self.dir.join(&last.file));
             }
         }
         let file = format!("particles_{:04}.h5", self.entries.len());
         let path = self.dir.join(&file);
-        write_snapshot(&path, run, case_text)?;
+        write_shot(&path, shot, case_text)?;
+        self.indenter = shot.indenter.is_some();
         self.entries.push(SeriesEntry {
             file,
-            time: run.sim.time,
-            step: run.sim.step,
-            particles: run.sim.particles.len(),
+            time: sim.time,
+            step: sim.step,
+            particles: sim.particles.len(),
         });
         crate::io::write_atomic(&self.dir.join(XDMF_NAME), self.xdmf().as_bytes())?;
         Ok(path)
@@ -100,13 +116,15 @@ impl Series {
             "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<Xdmf Version=\"3.0\">\n  <Domain>\n",
         );
         // the indenter first: meshio reads the last temporal collection of the domain
-        s.push_str(
-            "    <Grid Name=\"indenter\" GridType=\"Collection\" CollectionType=\"Temporal\">\n",
-        );
-        for e in &self.entries {
-            grid(&mut s, "indenter", &e.file, e.time, 1, INDENTER_FIELDS);
+        if self.indenter {
+            s.push_str(
+                "    <Grid Name=\"indenter\" GridType=\"Collection\" CollectionType=\"Temporal\">\n",
+            );
+            for e in &self.entries {
+                grid(&mut s, "indenter", &e.file, e.time, 1, INDENTER_FIELDS);
+            }
+            s.push_str("    </Grid>\n");
         }
-        s.push_str("    </Grid>\n");
         s.push_str(
             "    <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n",
         );
@@ -191,9 +209,53 @@ fn xml_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// What a snapshot shows: the solver state, the title, and the scratch indenter if any.
+pub struct Shot<'a> {
+    pub sim: &'a Simulation,
+    pub title: &'a str,
+    pub indenter: Option<IndenterShot>,
+}
+
+/// The indenter's datasets of a snapshot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IndenterShot {
+    pub centre: [f64; 3],
+    pub radius: f64,
+    pub velocity: [f64; 3],
+    /// Force of the specimen on the indenter (N).
+    pub force: [f64; 3],
+    /// (L, F, lateral) in N.
+    pub load: [f64; 3],
+}
+
+impl<'a> Shot<'a> {
+    /// The scratch run's state with its indenter.
+    pub fn of_scratch(run: &'a ScratchRun) -> Self {
+        let s = run.sphere();
+        let (l, t, lat) = run.loads();
+        Shot {
+            sim: &run.sim,
+            title: &run.case.title,
+            indenter: Some(IndenterShot {
+                centre: s.centre,
+                radius: s.radius,
+                velocity: s.velocity,
+                force: run.sim.tool_forces.first().copied().unwrap_or([0.0; 3]),
+                load: [l, t, lat],
+            }),
+        }
+    }
+}
+
 /// Write one snapshot of the run to `path` (atomically; see the module documentation).
 pub fn write_snapshot(path: &Path, run: &ScratchRun, case_text: &str) -> std::io::Result<()> {
-    let sim = &run.sim;
+    write_shot(path, &Shot::of_scratch(run), case_text)
+}
+
+/// Write one snapshot showing `shot` to `path` (atomically); without an indenter the file
+/// has no `indenter` group.
+pub fn write_shot(path: &Path, shot: &Shot, case_text: &str) -> std::io::Result<()> {
+    let sim = shot.sim;
     let p = &sim.particles;
     let n = p.len();
     h5::write_atomic(path, |f| {
@@ -202,7 +264,7 @@ pub fn write_snapshot(path: &Path, run: &ScratchRun, case_text: &str) -> std::io
         h5::attr(f, "time", sim.time)?;
         h5::attr(f, "step", sim.step)?;
         h5::attr_str(f, "case", case_text)?;
-        h5::attr_str(f, "title", &run.case.title)?;
+        h5::attr_str(f, "title", shot.title)?;
         h5::attr_str(f, "time_units", "s")?;
         let g = f.create_group("particles")?;
         h5::attr(&g, "count", n as u64)?;
@@ -224,16 +286,16 @@ pub fn write_snapshot(path: &Path, run: &ScratchRun, case_text: &str) -> std::io
         h5::put(&g, "active", &act, &[n], Some("1"))?;
         let topo: Vec<u64> = (0..n as u64).collect();
         h5::put(&g, "topology", &topo, &[n, 1], None)?;
-        let s = run.sphere();
-        let force = sim.tool_forces.first().copied().unwrap_or([0.0; 3]);
-        let (l, t, lat) = run.loads();
+        let Some(s) = &shot.indenter else {
+            return Ok(());
+        };
         let gi = f.create_group("indenter")?;
         h5::attr_str(&gi, "shape", "sphere")?;
         h5::put3(&gi, "centre", &[s.centre], "m")?;
         h5::put(&gi, "radius", &[s.radius], &[1], Some("m"))?;
         h5::put3(&gi, "velocity", &[s.velocity], "m/s")?;
-        h5::put3(&gi, "force", &[force], "N")?;
-        let ds = h5::put3(&gi, "load", &[[l, t, lat]], "N")?;
+        h5::put3(&gi, "force", &[s.force], "N")?;
+        let ds = h5::put3(&gi, "load", &[s.load], "N")?;
         h5::attr_str(&ds, "components", "normal tangential lateral")?;
         h5::put(&gi, "topology", &[0u64], &[1, 1], None)?;
         Ok(())
@@ -255,6 +317,7 @@ pub struct SnapshotData {
     pub volume: Vec<f64>,
     pub id: Vec<u64>,
     pub active: Vec<u8>,
+    /// NaN when the snapshot has no indenter (a general scene).
     pub indenter_centre: [f64; 3],
     pub indenter_force: [f64; 3],
 }
@@ -270,13 +333,14 @@ pub fn read_snapshot(path: &Path) -> Result<SnapshotData, String> {
     let g = f
         .group("particles")
         .map_err(|e| ctx(format!("group `particles`: {e}")))?;
-    let gi = f
-        .group("indenter")
-        .map_err(|e| ctx(format!("group `indenter`: {e}")))?;
+    // a general scene's snapshots have no indenter group
+    let gi = f.group("indenter").ok();
     let n = h5::rows(&g, "positions").map_err(ctx)?;
     let one = |name: &str| -> Result<[f64; 3], String> {
-        let v = h5::get3(&gi, name, 1).map_err(ctx)?;
-        Ok(v[0])
+        match &gi {
+            Some(gi) => Ok(h5::get3(gi, name, 1).map_err(ctx)?[0]),
+            None => Ok([f64::NAN; 3]),
+        }
     };
     Ok(SnapshotData {
         time: h5::read_attr(&f, "time").map_err(ctx)?,

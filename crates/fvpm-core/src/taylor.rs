@@ -57,7 +57,7 @@
 //! requested resolution for the smallest area error (|error| < 1.5 % for R0/Δx ≥ 3).
 
 use crate::material::Material;
-use crate::scene::{cylinder_lattice, Axis, SceneError};
+use crate::scene::{cylinder_lattice, equal_area_clip, Axis, SceneError};
 use crate::solver::{Kind, Setup, Simulation, SolverError, SolverOptions, VelocityBc};
 
 /// The benchmark's set-up (SI units).
@@ -155,38 +155,6 @@ pub struct TaylorShape {
     pub opened: usize,
     /// Exposed (free-surface) area now (m²).
     pub free_area: f64,
-}
-
-/// The clip radius of the cross-section and the column count N_col: between the last kept
-/// ring of columns and the next one, keeping as many whole rings as bring N_colΔx² nearest
-/// to πR0².
-fn equal_area_clip(radius: f64, dx: f64) -> (f64, f64) {
-    let target = std::f64::consts::PI * radius * radius / (dx * dx);
-    let m = (radius / dx).ceil() as i64 + 2;
-    let mut rings: Vec<f64> = Vec::new();
-    for i in 0..m {
-        for j in 0..m {
-            rings.push((((i as f64 + 0.5) * dx).powi(2) + ((j as f64 + 0.5) * dx).powi(2)).sqrt());
-        }
-    }
-    rings.sort_by(f64::total_cmp);
-    // one quadrant: 4 columns per entry
-    let mut best = (f64::INFINITY, rings[0], 0.0);
-    let mut k = 0;
-    while k < rings.len() {
-        let mut e = k;
-        while e + 1 < rings.len() && rings[e + 1] - rings[k] < 1e-9 * dx {
-            e += 1;
-        }
-        let count = 4.0 * (e + 1) as f64;
-        let next = rings.get(e + 1).copied().unwrap_or(rings[e] + dx);
-        let miss = (count - target).abs();
-        if miss < best.0 {
-            best = (miss, 0.5 * (rings[e] + next), count);
-        }
-        k = e + 1;
-    }
-    (best.1, best.2)
 }
 
 impl TaylorBar {
