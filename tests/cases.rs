@@ -401,3 +401,188 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_scratch_specimen_body_is_the_scratch_specimen() {
+    // the general body reuses scene::scratch_specimen: same particles, same fixed hulls,
+    // and the half model's mirror plane y = 0
+    let text = r#"
+scene = "general"
+end_time = 1e-8
+[[body]]
+[body.scratch_specimen]
+finest_spacing = 80e-6
+refined_radius = 250e-6
+total_radius = 0.5e-3
+scratch_length = 0.6e-3
+half = true
+"#;
+    let run = build(text, &[]).unwrap();
+    let params = fvpm_core::scene::ScratchSpecimenParams {
+        finest_spacing: 80e-6,
+        refined_radius: 250e-6,
+        total_radius: 0.5e-3,
+        scratch_length: 0.6e-3,
+        half: true,
+        ..Default::default()
+    };
+    let spec = fvpm_core::scene::scratch_specimen(&params).unwrap();
+    assert_eq!(run.sim.particles.len(), spec.len());
+    assert_eq!(run.fixed_count, spec.fixed.iter().filter(|&&f| f).count());
+    assert_eq!(run.sim.planes.len(), 1);
+    assert_eq!(run.sim.planes[0].axis, 1);
+    // a spacing of its own is refused: the specimen sets it
+    let e = parse(
+        &text.replace(
+            "[body.scratch_specimen]",
+            "spacing = 1e-4\n[body.scratch_specimen]",
+        ),
+        &[],
+    )
+    .unwrap_err();
+    assert_eq!(invalid_key(&e), "body[0].spacing");
+}
+
+#[test]
+fn taylor_case_builds_the_taylor_bar_of_the_test() {
+    // the same particles, velocities, kinds and options as fvpm_core::taylor::TaylorBar
+    // with the coarse test's parameters (per_radius 3.2, h = Δx, material_volume)
+    let run = run_of("taylor.toml", &[]);
+    let mut params = fvpm_core::taylor::TaylorParams {
+        per_radius: 3.2,
+        h_over_dx: 1.0,
+        ..Default::default()
+    };
+    params.options.material_volume = true;
+    let bar = fvpm_core::taylor::TaylorBar::new(&params).unwrap();
+    let (a, b) = (&run.sim.particles, &bar.sim.particles);
+    assert_eq!(a.len(), b.len());
+    assert!((run.case.bodies[0].spacing.unwrap() - bar.dx).abs() < 1e-15);
+    for i in 0..a.len() {
+        for c in 0..3 {
+            assert!(
+                (a.x[i][c] - b.x[i][c]).abs() < 1e-15,
+                "x[{i}]: {:?} vs {:?}",
+                a.x[i],
+                b.x[i]
+            );
+        }
+        assert_eq!(a.v[i], b.v[i], "v[{i}]");
+        assert_eq!(a.kind[i], b.kind[i], "kind[{i}]");
+        assert!((a.h[i] / b.h[i] - 1.0).abs() < 1e-12, "h[{i}]");
+        assert!((a.mass[i] / b.mass[i] - 1.0).abs() < 1e-12, "mass[{i}]");
+    }
+    assert_eq!(run.sim.groups, bar.sim.groups);
+    assert_eq!(run.sim.materials, bar.sim.materials);
+    assert_eq!(run.sim.options, bar.sim.options);
+    assert!(run.sim.planes.is_empty() && run.sim.tools.is_empty());
+}
+
+#[test]
+#[ignore = "slow (40 s in release on 2 cores): the Taylor case to 80 µs; measured R = 7.079 mm (-0.30 %), L = 21.671 mm (+1.03 %)"]
+fn taylor_case_final_shape() {
+    // references (validation-data §5.1 case 2): impact-face radius 7.1 mm (±5 %), final
+    // length 21.45 mm (±3 %); length = highest centre + Δx/2, radius = outermost centre of
+    // the first layer + its initial distance to the bar's surface (as in fvpm_core::taylor)
+    let mut run = run_of("taylor.toml", &[]);
+    let dx = run.case.bodies[0].spacing.unwrap();
+    let r0 = 3.2e-3;
+    let first: Vec<usize> = (0..run.sim.particles.len())
+        .filter(|&i| run.sim.particles.x[i][2] < 0.5 * dx)
+        .collect();
+    let rho = |x: &[f64; 3]| x[0].hypot(x[1]);
+    let rim = r0
+        - first
+            .iter()
+            .map(|&i| rho(&run.sim.particles.x[i]))
+            .fold(0.0, f64::max);
+    let result = run.run_until(80e-6);
+    let p = &run.sim.particles;
+    let length = p.x.iter().map(|x| x[2]).fold(f64::NEG_INFINITY, f64::max) + 0.5 * dx;
+    let radius = first.iter().map(|&i| rho(&p.x[i])).fold(0.0, f64::max) + rim;
+    println!(
+        "taylor.toml: {} particles, {} steps, {result:?}: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}",
+        p.len(),
+        run.sim.step,
+        radius * 1e3,
+        100.0 * (radius / 7.1e-3 - 1.0),
+        length * 1e3,
+        100.0 * (length / 21.45e-3 - 1.0),
+        run.sim.energies.relative_error()
+    );
+    result.unwrap();
+    assert!((length / 21.45e-3 - 1.0).abs() <= 0.03, "L = {length}");
+    assert!((radius / 7.1e-3 - 1.0).abs() <= 0.05, "R = {radius}");
+}
+
+#[test]
+fn compression_case_follows_johnson_cook_to_a_tenth() {
+    // the first part of compression.toml (to ε_p ≈ 0.13, 4 µs): the volume-averaged
+    // σ_xx − σ_zz against A + B ε_p^n of the seed's Table 2 (A = 90 MPa, B = 292 MPa,
+    // n = 0.31) within 1 %, ε_p = ln(l0/l) − σ/E from the platen's position l
+    let mut run = run_of("compression.toml", &["end_time=4e-6"]);
+    let (a, b, n, young) = (90e6, 292e6, 0.31, 124e9);
+    let l0 = 6e-4;
+    let (mut next, mut checked, mut worst) = (0.02, 0, 0.0f64);
+    while !run.finished() {
+        run.step().unwrap();
+        let p = &run.sim.particles;
+        let (mut num, mut vol) = (0.0, 0.0);
+        for i in 0..p.len() {
+            let s = p.stress(i);
+            let w = p.mass[i] / p.rho[i];
+            num += w * (s[0] - s[2]);
+            vol += w;
+        }
+        let stress = num / vol;
+        let eps = (l0 / run.sim.planes[3].position).ln() - stress / young;
+        if eps >= next {
+            let err = stress / (a + b * eps.powf(n)) - 1.0;
+            worst = worst.max(err.abs());
+            checked += 1;
+            next += 0.02;
+        }
+    }
+    println!(
+        "compression.toml to {:.2e} s: {checked} samples, worst |σ/(A + B ε_p^n) − 1| {:.3} %, energy balance {:.2e}",
+        run.sim.time,
+        100.0 * worst,
+        run.sim.energies.relative_error()
+    );
+    assert!(checked >= 5, "{checked} samples");
+    assert!(worst <= 0.01, "true stress misses A + B ε_p^n by {worst}");
+    assert!(run.sim.energies.relative_error() <= 0.01);
+}
+
+#[test]
+fn tension_case_is_the_tension_test_set_up() {
+    // tests/tension.rs: 4 × 4 × 20 at Δx = 0.1 mm, v_z = v0 (z − zc)/(zc − Δx/2) with
+    // v0 = 10 m/s and zc = 1 mm, layer 10 with A = 81 MPa, grips holding ±v0 on the end layers
+    let run = run_of("tension.toml", &[]);
+    let p = &run.sim.particles;
+    assert_eq!(p.len(), 320);
+    let (v0, zc, half) = (10.0, 1e-3, 0.95e-3);
+    let mut grips = 0;
+    for i in 0..p.len() {
+        let z = p.x[i][2];
+        let want = v0 * (z - zc) / half;
+        assert!(
+            (p.v[i][2] - want).abs() < 1e-9,
+            "v_z at z = {z}: {} vs {want}",
+            p.v[i][2]
+        );
+        let layer = (z / 1e-4).floor() as usize;
+        let a = run.sim.materials[p.material[i] as usize].strength.a;
+        assert_eq!(a, if layer == 10 { 81e6 } else { 90e6 }, "layer {layer}");
+        if let fvpm_core::solver::Kind::Prescribed(g) = p.kind[i] {
+            let bc = run.sim.groups[g as usize];
+            assert!(layer == 0 || layer == 19, "layer {layer} held");
+            assert_eq!(bc.mask, [true; 3]);
+            assert_eq!(bc.velocity[2], if layer == 0 { -v0 } else { v0 });
+            grips += 1;
+        }
+    }
+    assert_eq!(grips, 32);
+    assert!(run.sim.options.damage_deletion);
+    assert_eq!(run.sim.materials[0].damage.unwrap().d1, 0.4);
+}
