@@ -31,7 +31,8 @@ pub enum CaseError {
         item: String,
         why: String,
     },
-    #[error("{file}: `{key}` = {value}: {why}")]
+    /// `value` may be empty where the reason names the value (a whole table).
+    #[error("{file}: `{key}`{}: {why}", if value.is_empty() { String::new() } else { format!(" = {value}") })]
     Invalid {
         file: String,
         key: String,

@@ -621,7 +621,7 @@ fn lattice(
     b: &Body,
     bad: &Bad,
     key: &str,
-) -> Result<(Specimen, Option<Footprint>, [f64; 3], f64), CaseError> {
+) -> Result<(Specimen, Footprint, [f64; 3], f64), CaseError> {
     let scene_err = |what: &str| {
         let key = format!("{key}.{what}");
         move |e: crate::scene::SceneError| bad.at(key.clone(), "", e.to_string())
@@ -638,19 +638,14 @@ fn lattice(
             }
         }
         let fp = Footprint::Cuboid { lo, hi };
-        return Ok((spec, Some(fp), [0.0; 3], p.finest_spacing));
+        return Ok((spec, fp, [0.0; 3], p.finest_spacing));
     }
     // validate() made sure a box or cylinder has a spacing
     let dx = b.spacing.unwrap_or(f64::NAN);
     let k = b.h_over_dx();
     if let Some(c) = &b.cuboid {
         let spec = box_lattice(c.lo, c.hi, dx, k).map_err(scene_err("box"))?;
-        return Ok((
-            spec,
-            Some(Footprint::Cuboid { lo: c.lo, hi: c.hi }),
-            c.lo,
-            dx,
-        ));
+        return Ok((spec, Footprint::Cuboid { lo: c.lo, hi: c.hi }, c.lo, dx));
     }
     let Some(c) = &b.cylinder else {
         return Err(bad.at(key, "", "no primitive"));
@@ -675,7 +670,7 @@ fn lattice(
         radius,
         length: c.length,
     };
-    Ok((spec, Some(fp), c.base, dx))
+    Ok((spec, fp, c.base, dx))
 }
 
 /// The initial velocity of a body's particle at x (after the jitter; the checkerboard
@@ -846,11 +841,10 @@ pub fn build(case: &GeneralCase, file: &str) -> Result<Scene, CaseError> {
 fn check_overlaps(
     x: &[[f64; 3]],
     bodies: &[BodyInfo],
-    footprints: &[Option<Footprint>],
+    footprints: &[Footprint],
     bad: &Bad,
 ) -> Result<(), CaseError> {
     for (a, fa) in footprints.iter().enumerate() {
-        let Some(fa) = fa else { continue };
         for (b, body) in bodies.iter().enumerate() {
             if a == b {
                 continue;
