@@ -28,7 +28,7 @@ pub const EXIT_INSTABILITY: i32 = 3;
 #[command(
     name = "fvpm",
     version,
-    about = "Finite Volume Particle Method scratch simulations"
+    about = "Finite Volume Particle Method simulations: scratch cases and general scenes"
 )]
 struct Cli {
     #[command(subcommand)]
