@@ -130,18 +130,36 @@ def pareto(points: list[tuple[float, float]]) -> list[bool]:
 
 
 def order(hs: list[float], qs: list[float]) -> str:
-    """Observed order from the three finest runs, p = ln(|q3 - q2| / |q2 - q1|) / ln(h2 / h1)
-    (finest first), when the differences shrink under refinement; otherwise say so."""
+    """Observed order p of the three finest runs (h1 < h2 < h3) for unequal refinement
+    ratios: d2/d1 = (h3^p - h2^p)/(h2^p - h1^p) with d1 = q2 - q1, d2 = q3 - q2, solved by
+    bisection (the right side rises from ln(h3/h2)/ln(h2/h1) at p -> 0), and the Richardson
+    estimate q1 - d1/((h2/h1)^p - 1) of the converged value; when the differences do not
+    shrink fast enough for any p > 0 (or change sign), say so."""
     if len(qs) < 3:
         return "needs three runs"
     (h1, q1), (h2, q2), (h3, q3) = sorted(zip(hs, qs))[:3]
     d1, d2 = q2 - q1, q3 - q2
     if d1 == 0 or d2 == 0:
         return "differences vanish"
-    if abs(d2) <= abs(d1) or (d1 > 0) != (d2 > 0):
+    ratio = d2 / d1
+    floor = math.log(h3 / h2) / math.log(h2 / h1)
+
+    def rhs(p: float) -> float:
+        return (h3 ** p - h2 ** p) / (h2 ** p - h1 ** p)
+
+    if (d1 > 0) != (d2 > 0) or ratio <= floor or ratio >= rhs(10.0):
         return (f"not in the asymptotic range (finest differences {d1:+.3g}, then {d2:+.3g}: "
-                "they do not shrink under refinement)")
-    return f"{math.log(abs(d2 / d1)) / math.log(h2 / h1):.2f}"
+                f"their ratio {ratio:.3g} matches no order in (0, 10])")
+    lo, hi = 1e-9, 10.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if rhs(mid) < ratio:
+            lo = mid
+        else:
+            hi = mid
+    p = 0.5 * (lo + hi)
+    limit = q1 - d1 / ((h2 / h1) ** p - 1.0)
+    return f"{p:.2f} (Richardson estimate of the converged value {limit:.4g})"
 
 
 def main() -> int:

@@ -199,8 +199,10 @@ fn measure(per_side: usize) -> (f64, f64, f64) {
     (worst, triax_worst, out.mass_error)
 }
 
-/// The 2 × 2 × 2 block (one particle and its seven images): every lateral face is a free
-/// surface of the particle and the mode that rings is the breathing of the block.
+/// The 2 × 2 × 2 block (one particle and its images): every lateral face is a free surface
+/// of the particle and the mode that rings is the breathing of the block. Measured: ε_p at
+/// deletion 2.3210 (+0.001 %), σ* = 1/3 within 2e-6 (+0.78 % and 58 MPa of spurious shear
+/// while S6 made the image across the nearer z-plane only).
 #[test]
 fn homogeneous_tension_fails_at_the_table_strain() {
     let (worst, triax, mass) = measure(1);

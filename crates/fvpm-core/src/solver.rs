@@ -994,8 +994,11 @@ impl Simulation {
     }
 
     /// Ghost images (S6) of the active particles within reach of the symmetry planes:
-    /// per particle, the nearest plane of each axis within 4 h_max + 2 skin, and every
-    /// combination of those (edges and corners get their double and triple images).
+    /// per particle and axis, every plane of that axis within 4 h_max + 2 skin (a slab
+    /// between two parallel planes needs its images across both), and every combination
+    /// over the axes (edges and corners get their double and triple images). Images of
+    /// images across two parallel planes (translations by twice the slab's thickness) are
+    /// not made: they reach a real box only when the slab is thinner than h.
     /// The reach: an image k' overlaps a real box when d_k < h_i + h_k ≤ 2 h_max, and the
     /// geometry row of such an image (its Γ_k'i, hence β_ik') needs σ on its faces, i.e.
     /// every image overlapping it, out to d < 4 h_max; with less the real–image fluxes are
@@ -1010,31 +1013,31 @@ impl Simulation {
         }
         let hmax = p.h.iter().cloned().fold(0.0, f64::max);
         let reach = 4.0 * hmax + 2.0 * self.skin;
+        // per axis: "no reflection" followed by the planes within reach
+        let mut near: [Vec<u8>; 3] = Default::default();
         for i in 0..p.len() {
             if !p.active[i] {
                 continue;
             }
-            let mut near = [NO_PLANE; 3];
-            let mut best = [reach; 3];
-            for (k, pl) in self.planes.iter().enumerate() {
-                let d = pl.distance(&p.x[i]);
-                if d < best[pl.axis] {
-                    best[pl.axis] = d;
-                    near[pl.axis] = k as u8;
-                }
+            for (a, list) in near.iter_mut().enumerate() {
+                list.clear();
+                list.push(NO_PLANE);
+                list.extend(
+                    self.planes
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, pl)| pl.axis == a && pl.distance(&p.x[i]) < reach)
+                        .map(|(k, _)| k as u8),
+                );
             }
-            for mask in 1u8..8 {
-                let pick: [u8; 3] = std::array::from_fn(|a| {
-                    if mask & (1 << a) != 0 {
-                        near[a]
-                    } else {
-                        NO_PLANE
+            for &kx in &near[0] {
+                for &ky in &near[1] {
+                    for &kz in &near[2] {
+                        if [kx, ky, kz] != [NO_PLANE; 3] {
+                            g.src.push(i as u32);
+                            g.plane.push([kx, ky, kz]);
+                        }
                     }
-                });
-                let complete = (0..3).all(|a| mask & (1 << a) == 0 || near[a] != NO_PLANE);
-                if complete {
-                    g.src.push(i as u32);
-                    g.plane.push(pick);
                 }
             }
         }
@@ -1817,7 +1820,12 @@ impl Simulation {
         self.check(step)?;
         self.dt = match self.options.dt {
             Some(d) => d,
-            None => self.stable_dt(self.options.cfl),
+            // with no active particle left (all deleted) nothing limits the step: keep the
+            // last one, so that a driver still reaches its end time
+            None => match self.stable_dt(self.options.cfl) {
+                d if d > 0.0 => d,
+                _ => self.dt,
+            },
         };
         Ok(())
     }
