@@ -508,3 +508,67 @@ fn homogeneous_compression_follows_johnson_cook() {
         sim.energies.relative_error()
     );
 }
+
+/// A 8×8×4 block (bottom layer fixed) under a sphere that presses in and slides at
+/// 100 m/s, for `steps` steps, with the given material.
+fn indented_block(material: Material, steps: usize) -> Simulation {
+    use fvpm_core::contact::{Motion, Sphere, Tool};
+    let dx = 1e-4;
+    let x = lattice(8, 8, 4, dx);
+    let kind = x
+        .iter()
+        .map(|p| if p[2] < dx { Kind::Fixed } else { Kind::Free })
+        .collect();
+    let r = 3.0 * dx;
+    let top = 4.25 * dx;
+    let mut s = setup(x, dx, material);
+    s.kind = kind;
+    s.tools = vec![Tool::Sphere(Sphere {
+        radius: r,
+        centre: [3.0 * dx, 4.0 * dx, top + r - 0.05 * dx],
+        velocity: [0.0; 3],
+        motion: Motion::Constant([60.0, 0.0, -80.0]),
+        stiffness: 1.0,
+        damping: 0.1,
+        friction: 0.0,
+    })];
+    s.options.damage_deletion = false;
+    let mut sim = Simulation::new(s).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+#[test]
+fn damage_without_deletion_leaves_the_mechanics_bit_identical() {
+    // Optional physics "off" must cost nothing and change nothing: JC damage accumulated
+    // without deletion does not feed back, so a run with the seed's damage model and
+    // `damage_deletion = false` has the same state, bit for bit, as one without a damage
+    // model (which evaluates neither the triaxiality nor the failure strain).
+    let mut off = Material::copper_seed();
+    off.damage = None;
+    let on = Material::copper_seed();
+    let a = indented_block(off, 60);
+    let b = indented_block(on, 60);
+    let (pa, pb) = (&a.particles, &b.particles);
+    let plastic = pb.eps_p.iter().filter(|&&e| e > 0.0).count();
+    assert!(
+        plastic > 10,
+        "the indentation is plastic ({plastic} particles)"
+    );
+    assert!(pb.damage.iter().any(|&d| d > 0.0), "damage accumulated");
+    assert!(pa.damage.iter().all(|&d| d == 0.0));
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let bits3 = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let bits6 = |v: &[[f64; 6]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits3(&pa.x), bits3(&pb.x));
+    assert_eq!(bits3(&pa.v), bits3(&pb.v));
+    assert_eq!(bits(&pa.rho), bits(&pb.rho));
+    assert_eq!(bits(&pa.pressure), bits(&pb.pressure));
+    assert_eq!(bits6(&pa.s), bits6(&pb.s));
+    assert_eq!(bits(&pa.eps_p), bits(&pb.eps_p));
+    assert_eq!(bits(&pa.eps_dot_p), bits(&pb.eps_dot_p));
+    assert_eq!(bits3(&a.tool_forces), bits3(&b.tool_forces));
+    assert_eq!(a.energies, b.energies);
+}

@@ -274,8 +274,8 @@ pub fn tool_forces(
                     return [0.0; 3];
                 }
                 let m_mod = modulus[material[i] as usize];
-                // particle size ℓ_i = (m_i/ρ0)^{1/3}
-                let ell = (mass[i] / rho0[material[i] as usize]).cbrt();
+                // particle size ℓ_i = (m_i/ρ0)^{1/3}, only for particles past the broad phase
+                let ell = || (mass[i] / rho0[material[i] as usize]).cbrt();
                 match tool {
                     Tool::Sphere(s) => {
                         let d = sub(x[i], s.centre);
@@ -294,7 +294,7 @@ pub fn tool_forces(
                             return [0.0; 3];
                         }
                         let n = [d[0] / r, d[1] / r, d[2] / r];
-                        let k = s.stiffness * m_mod * ell;
+                        let k = s.stiffness * m_mod * ell();
                         penalty(
                             delta,
                             n,
@@ -311,7 +311,7 @@ pub fn tool_forces(
                         if delta <= 0.0 {
                             return [0.0; 3];
                         }
-                        let k = p.stiffness * m_mod * ell;
+                        let k = p.stiffness * m_mod * ell();
                         penalty(
                             delta,
                             p.normal,

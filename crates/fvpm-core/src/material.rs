@@ -840,6 +840,25 @@ impl Material {
         )
     }
 
+    /// Damage increment of a plastic step (theory §4.9): Δε_p over the JC failure strain at
+    /// the triaxiality of the end-of-step stress (`pressure`, Pa, and `deviator`), the plastic
+    /// rate `eps_dot_p` (1/s) and `temperature` (K), see [`damage_increment`]. `None` if the
+    /// material has no damage model, and then nothing is evaluated (not even the von Mises
+    /// stress), so "damage off" costs one test per plastic particle.
+    pub fn step_damage(
+        &self,
+        pressure: f64,
+        deviator: &Sym6,
+        delta_eps_p: f64,
+        eps_dot_p: f64,
+        temperature: f64,
+    ) -> Option<f64> {
+        self.damage.as_ref()?;
+        let sigma_star = triaxiality(pressure, von_mises(deviator));
+        self.failure_strain(sigma_star, eps_dot_p, temperature)
+            .map(|eps_f| damage_increment(delta_eps_p, eps_f))
+    }
+
     /// JC failure strain ε_f(σ*, ε̇_p, T), with ε̇₀ and T* taken from the strength model;
     /// `None` if the material has no damage model. See [`JohnsonCookDamage::failure_strain`].
     pub fn failure_strain(

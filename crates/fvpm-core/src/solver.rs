@@ -55,8 +55,7 @@ use crate::cloud::Boxes;
 use crate::contact::{self, Tool};
 use crate::geometry::{self, Geometry};
 use crate::material::{
-    self, hughes_winget_update, strain_rate_and_spin, von_mises, Mat3, Material, MaterialError,
-    Sym6,
+    self, hughes_winget_update, strain_rate_and_spin, Mat3, Material, MaterialError, Sym6,
 };
 use crate::neighbours::{self, Neighbours};
 
@@ -1557,10 +1556,9 @@ impl Simulation {
                         vgeo[i]
                     };
                     *wp = vol * r.yield_stress * r.delta_eps_p;
-                    if let Some(ef) =
-                        m.failure_strain(material::triaxiality(*pr, von_mises(s)), *edp, 0.0)
-                    {
-                        *dmg += material::damage_increment(r.delta_eps_p, ef);
+                    // (without a damage model nothing is evaluated: "damage off" is free)
+                    if let Some(dd) = m.step_damage(*pr, s, r.delta_eps_p, *edp, 0.0) {
+                        *dmg += dd;
                     }
                 }
                 *fail = deletion && *dmg >= 1.0;
