@@ -322,7 +322,7 @@ fn main() {
     println!(
         "\nS4 kernel alone (objective trial + radial return + damage, rayon over the particles), {} rounds x {reps} sweeps \
          of {} particles ({plastic_now} plastic in that step), median (checksum {sink:.3e}):\n\
-         | variant | CPU ns per particle | ratio to all off | extra, % of the CPU time of an all-off step | return iterations per plastic particle |\n\
+         | variant | CPU ns per particle | ratio to all off | extra, % of the CPU time of an all-off step | return iterations per plastic particle (plastic particles with <= 5 / 6-20 / 21-199 / 200 = the cap) |\n\
          |---|---:|---:|---:|---:|",
         rounds * 3,
         idx.len()
@@ -331,15 +331,25 @@ fn main() {
         let (ns, ratio) = kernel_table[k][1];
         let extra = 100.0 * (ns - kernel_table[0][1].0) * 1e-3 / step_cpu_us;
         let (mut plastic, mut iterations) = (0u64, 0u64);
+        let mut hist = [0u64; 4];
         for i in 0..idx.len() {
             let trial = material::hughes_winget_update(&s[i], &l[i], dt, m.elastic.shear_modulus());
             let r = m.radial_return(&trial, ep[i], dt, *temp);
             if r.plastic {
                 plastic += 1;
                 iterations += u64::from(r.iterations);
+                hist[match r.iterations {
+                    0..=5 => 0,
+                    6..=20 => 1,
+                    21..=199 => 2,
+                    _ => 3,
+                }] += 1;
             }
         }
         let per = iterations as f64 / plastic.max(1) as f64;
-        println!("| {name} | {ns:.1} | {ratio:.3} | {extra:+.2} | {per:.2} |");
+        println!(
+            "| {name} | {ns:.1} | {ratio:.3} | {extra:+.2} | {per:.2} ({} / {} / {} / {}) |",
+            hist[0], hist[1], hist[2], hist[3]
+        );
     }
 }
