@@ -45,6 +45,7 @@ fn every_validation_case_parses_and_builds() {
         "patch.toml",
         "taylor.toml",
         "tension.toml",
+        "tension_homogeneous.toml",
         "wave_speed.toml",
     ];
     assert_eq!(names, expected);
@@ -145,6 +146,25 @@ fn wave_speed_case_front_moves_at_the_p_wave_speed() {
         ((szz - want) / want).abs() < 0.05,
         "σ_zz {szz:e} vs {want:e}"
     );
+}
+
+#[test]
+fn tension_homogeneous_case_is_deleted_at_the_table_strain() {
+    // validation 5 as a case: ε_p at deletion against ε_f(1/3) = D1 + D2 exp(D3/3) of the
+    // case's own damage constants (seed Table 3), within 1 %
+    let mut run = run_of("tension_homogeneous.toml", &[]);
+    let d = run.case.bodies[0].material.damage.expect("damage");
+    let reference = d.d1 + d.d2 * (d.d3 / 3.0).exp();
+    while !run.finished() && run.sim.particles.active[0] {
+        run.step().unwrap();
+    }
+    assert!(!run.sim.particles.active[0], "not deleted by the end time");
+    let eps = run.sim.particles.eps_p[0];
+    assert!(
+        (eps / reference - 1.0).abs() < 0.01,
+        "ε_p at deletion {eps} vs ε_f(1/3) = {reference}"
+    );
+    assert_eq!(run.sim.removed.count, 1);
 }
 
 #[test]
