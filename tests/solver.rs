@@ -572,3 +572,64 @@ fn damage_without_deletion_leaves_the_mechanics_bit_identical() {
     assert_eq!(bits3(&a.tool_forces), bits3(&b.tool_forces));
     assert_eq!(a.energies, b.energies);
 }
+
+/// S6′: a Wilkins–Guinan copper bar (4 × 4 × 16 particles, Δx = 1 mm, quarter model with
+/// mirror planes x, y = 0) hits a symmetry plane z = 0 at 227 m/s (a frictionless rigid
+/// wall), the Taylor test's wall as a mirror, for 40 µs. The first layer (at Δx/2) is driven
+/// into its own image; particles that reach the plane are put on it and held, so the run
+/// ends without a crossing, nothing is behind the plane, the wall particles' normal velocity
+/// is 0, and the books (the capture's loss booked as dissipated) close within 2 %.
+/// Measured: one particle captured (step ≈ 940), books 1.4e-3; with the capture switched
+/// off the same run stops at step 940 on particle 144 crossing plane 2.
+#[test]
+fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
+    let dx = 1e-3;
+    let spec = fvpm_core::scene::box_lattice([0.0; 3], [4.0 * dx, 4.0 * dx, 16.0 * dx], dx, 0.75)
+        .expect("lattice");
+    let n = spec.len();
+    let plane = |axis: usize| SymmetryPlane {
+        axis,
+        position: 0.0,
+        body_above: true,
+        velocity: 0.0,
+    };
+    let mut sim = Simulation::new(Setup {
+        x: spec.x.clone(),
+        h: spec.h.clone(),
+        v: vec![[0.0, 0.0, -227.0]; n],
+        material: vec![0; n],
+        kind: vec![Kind::Free; n],
+        materials: vec![Material::copper_wilkins_guinan()],
+        groups: Vec::new(),
+        tools: Vec::new(),
+        planes: vec![plane(0), plane(1), plane(2)],
+        options: Default::default(),
+    })
+    .unwrap();
+    let mut on_wall = 0;
+    while sim.time < 40e-6 {
+        sim.step().unwrap_or_else(|e| panic!("{e}"));
+    }
+    let p = &sim.particles;
+    for i in 0..n {
+        assert!(
+            p.x[i][2] >= 0.0,
+            "particle {i} behind the wall: {:?}",
+            p.x[i]
+        );
+        if p.x[i][2] == 0.0 {
+            on_wall += 1;
+            assert_eq!(p.v[i][2], 0.0, "particle {i} on the wall moves along z");
+        }
+    }
+    let e = sim.energies.relative_error();
+    println!(
+        "impact on a plane: {} steps, {on_wall} particles captured on the wall, books {e:.2e}, dissipated {:.3e} J of {:.3e} J",
+        sim.step, sim.energies.dissipated, sim.energies.scale
+    );
+    assert!(
+        on_wall > 0,
+        "no particle reached the wall (the test needs a capture)"
+    );
+    assert!(e < 0.02, "energy balance error {e}");
+}

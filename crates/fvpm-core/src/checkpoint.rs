@@ -12,7 +12,9 @@
 //!   solver arrays (`accel`, `contact_force`, `velocity_gradient` and `correction` (N, 9)),
 //!   the neighbour list (`nb_offsets` u64, `nb_index`, `nb_rev` u32), the cached geometry
 //!   (`volume`, `boundary`, `exposed_area`, `gamma`, `moment`, `beta`, `ell`), `x_build`,
-//!   `had_neighbours`, `tool_forces`, `energies` (8: kinetic, elastic, plastic_work,
+//!   `had_neighbours`, the symmetry-plane state (`ghost_src`, `ghost_plane`, `h_build`,
+//!   `h_build_axes` (K, 3) with per-axis boxes, `h0`, `deformation`, the held on-plane set
+//!   `on_plane_particle` u32 and `on_plane_plane` u8), `tool_forces`, `energies` (8: kinetic, elastic, plastic_work,
 //!   dissipated, external_work, removed, initial, scale), `removed` (6: mass, momentum x y
 //!   z, energy, count); attributes `time`, `step`, `dt`, `neighbour_builds` and `tools` (the
 //!   rigid tools and their motion as JSON, floats in shortest round-trip form).
@@ -124,6 +126,10 @@ pub fn write(
         )?;
         h5::put(&g, "h_build", s.h_build, &[n + ng], Some("m"))?;
         h5::put3(&g, "h_build_axes", s.h_build_axes, "m")?;
+        let held_i: Vec<u32> = s.on_plane.iter().map(|&(i, _)| i).collect();
+        let held_k: Vec<u8> = s.on_plane.iter().map(|&(_, k)| k).collect();
+        h5::put(&g, "on_plane_particle", &held_i, &[held_i.len()], None)?;
+        h5::put(&g, "on_plane_plane", &held_k, &[held_k.len()], None)?;
         let ns = s.h0.len();
         h5::put(&g, "h0", s.h0, &[ns], Some("m"))?;
         h5::put(
@@ -376,6 +382,12 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         ghost_src,
         ghost_plane,
         h_build: h5::get::<f64>(&g, "h_build", &[ext]).map_err(ctx)?,
+        on_plane: {
+            let k = h5::rows(&g, "on_plane_particle").map_err(ctx)?;
+            let i = h5::get::<u32>(&g, "on_plane_particle", &[k]).map_err(ctx)?;
+            let pl = h5::get::<u8>(&g, "on_plane_plane", &[k]).map_err(ctx)?;
+            i.into_iter().zip(pl).collect()
+        },
         h_build_axes: {
             let k = h5::rows(&g, "h_build_axes").map_err(ctx)?;
             h5::get3(&g, "h_build_axes", k).map_err(ctx)?

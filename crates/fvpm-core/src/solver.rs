@@ -34,7 +34,9 @@
 //!   real particles then have the neighbourhood of the mirror-symmetric body, so a half
 //!   model reproduces the full one (to round-off in `tests/solver.rs`). A moving plane is a
 //!   frictionless platen; its power Σ_{i,g} (τ_i β_ig)·U_g (U_g the velocities of the
-//!   planes image g is reflected across) enters the external work.
+//!   planes image g is reflected across) enters the external work. Images are made across
+//!   every plane within reach (both mirrors of a thin slab). A particle that reaches a plane
+//!   is put on it and held there like one that started on it (S6′, `capture_at_planes`).
 //! * S5 is an acoustic-Riemann (Rusanov-type) traction with impedances Z = α ρ̄ c, applied
 //!   to the velocity jump Δv left after a linear (MUSCL) reconstruction from both sides,
 //!   limited so that it never adds energy. It removes the zero-energy (checkerboard) modes
@@ -1568,6 +1570,50 @@ impl Simulation {
         }
     }
 
+    /// S6′: particles that reach a symmetry plane in the drift (0 ≥ signed distance >
+    /// −h_i/2) are put on it and join the on-plane set: position on the plane, normal
+    /// velocity held at the plane's speed from then on (a material point on a mirror plane
+    /// stays on it; a particle left to cross it met its own image). The normal kinetic
+    /// energy relative to the plane, Σ ½m(v_n − u)², is returned to be booked as dissipated
+    /// (the inelastic capture), `None` if nobody was captured. Farther crossings are left to
+    /// the `CrossedPlane` check.
+    fn capture_at_planes(&mut self) -> Option<f64> {
+        if self.planes.is_empty() {
+            return None;
+        }
+        let p = &self.particles;
+        let mut caught = Vec::new();
+        for (k, pl) in self.planes.iter().enumerate() {
+            for i in 0..p.len() {
+                let d = pl.distance(&p.x[i]);
+                if p.active[i] && p.kind[i] != Kind::Fixed && d <= 0.0 && d > -0.5 * p.h[i] {
+                    caught.push((i as u32, k as u8));
+                }
+            }
+        }
+        if !caught.is_empty() {
+            // those already on a plane sit at distance 0 every step
+            let held: std::collections::HashSet<(u32, u8)> =
+                self.on_plane.iter().copied().collect();
+            caught.retain(|c| !held.contains(c));
+        }
+        if caught.is_empty() {
+            return None;
+        }
+        let mut loss = 0.0;
+        for &(i, k) in &caught {
+            let pl = self.planes[k as usize];
+            let p = &mut self.particles;
+            let (i, a) = (i as usize, pl.axis);
+            let dv = p.v[i][a] - pl.velocity;
+            loss += 0.5 * p.mass[i] * dv * dv;
+            p.x[i][a] = pl.position;
+            p.v[i][a] = pl.velocity;
+        }
+        self.on_plane.extend(caught);
+        Some(loss)
+    }
+
     /// The work done by changing a held velocity between steps (J): a caller may change a
     /// group's values or a plane's speed between steps (a ramp, a constant true strain
     /// rate); imposing the new value changes the kinetic energy by Σ ½m(u² − v²) over the
@@ -1713,6 +1759,7 @@ impl Simulation {
             self.planes.clone(),
             self.deformation.clone(),
             self.energies_live_since,
+            self.on_plane.clone(),
         );
         match self.try_step() {
             Ok(()) => Ok(()),
@@ -1729,6 +1776,7 @@ impl Simulation {
                     self.planes,
                     self.deformation,
                     self.energies_live_since,
+                    self.on_plane,
                 ) = backup;
                 self.update_geometry(true);
                 Err(e)
@@ -1765,8 +1813,9 @@ impl Simulation {
             let pl = &self.planes[k as usize];
             self.particles.x[i as usize][pl.axis] = pl.position;
         }
-        if step % u64::from(self.options.geometry_interval) == 0 {
-            self.update_geometry(false);
+        let capture_loss = self.capture_at_planes();
+        if capture_loss.is_some() || step % u64::from(self.options.geometry_interval) == 0 {
+            self.update_geometry(capture_loss.is_some());
         } else {
             self.sync_ghosts();
         }
@@ -1807,6 +1856,7 @@ impl Simulation {
         // books (powers at the half step, work over dt)
         self.energies.plastic_work += wp;
         self.energies.dissipated -= diss_power * dt;
+        self.energies.dissipated += capture_loss.unwrap_or(0.0);
         self.energies.external_work +=
             (contact_power + presc_power + gravity_power) * dt + held_work;
         self.energies.kinetic = self.kinetic_energy();

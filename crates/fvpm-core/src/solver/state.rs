@@ -61,6 +61,9 @@ pub struct SolverState {
     pub h_build: Vec<f64>,
     /// With `h_per_axis`, the per-axis half-widths at the last rebuild (else empty).
     pub h_build_axes: Vec<[f64; 3]>,
+    /// Particles held on a symmetry plane, with the plane (those that started on it and
+    /// those captured since, S6′).
+    pub on_plane: Vec<(u32, u8)>,
     pub h0: Vec<f64>,
     pub deformation: Vec<Mat3>,
     /// The step from which the energy books were non-zero (the balance check's start).
@@ -99,6 +102,7 @@ pub struct StateRef<'a> {
     pub ghost_plane: &'a [[u8; 3]],
     pub h_build: &'a [f64],
     pub h_build_axes: &'a [[f64; 3]],
+    pub on_plane: &'a [(u32, u8)],
     pub h0: &'a [f64],
     pub deformation: &'a [Mat3],
     pub energies_live_since: Option<u64>,
@@ -136,6 +140,7 @@ impl StateRef<'_> {
             ghost_plane: self.ghost_plane.to_vec(),
             h_build: self.h_build.to_vec(),
             h_build_axes: self.h_build_axes.to_vec(),
+            on_plane: self.on_plane.to_vec(),
             h0: self.h0.to_vec(),
             deformation: self.deformation.to_vec(),
             energies_live_since: self.energies_live_since,
@@ -175,6 +180,7 @@ impl Simulation {
             ghost_plane: &self.ghosts.plane,
             h_build: &self.h_build,
             h_build_axes: &self.h_build3,
+            on_plane: &self.on_plane,
             h0: &self.h0,
             deformation: &self.deformation,
             energies_live_since: self.energies_live_since,
@@ -344,6 +350,17 @@ impl Simulation {
         self.ghosts.plane = s.ghost_plane;
         self.h_build = s.h_build;
         self.h_build3 = s.h_build_axes;
+        if let Some(&(i, k)) = s
+            .on_plane
+            .iter()
+            .find(|&&(i, k)| i as usize >= n || k as usize >= self.planes.len())
+        {
+            return Err(SolverError::BadSetup(format!(
+                "state holds particle {i} on plane {k}, the setup has {n} particles and {} planes",
+                self.planes.len()
+            )));
+        }
+        self.on_plane = s.on_plane;
         self.h0 = s.h0;
         self.deformation = s.deformation;
         self.energies_live_since = s.energies_live_since;
