@@ -178,15 +178,22 @@ impl ScratchRun {
             .map(|p| p.position)
     }
 
-    /// Current (L, F, lateral) in N; for the half model those of the whole body (twice
-    /// the half's normal and tangential loads, no lateral force by symmetry).
-    pub fn loads(&self) -> (f64, f64, f64) {
-        let f = self.sim.tool_forces[0];
+    /// Force of the specimen on the indenter (N); for the half model that of the whole
+    /// body (twice the half's x and z components, no y component by symmetry).
+    pub fn indenter_force(&self) -> [f64; 3] {
+        let f = self.sim.tool_forces.first().copied().unwrap_or([0.0; 3]);
         if self.mirror_y().is_some() {
-            (2.0 * f[2], -2.0 * f[0], 0.0)
+            [2.0 * f[0], 0.0, 2.0 * f[2]]
         } else {
-            (f[2], -f[0], f[1])
+            f
         }
+    }
+
+    /// Current (L, F, lateral) = (f_z, −f_x, f_y) of [`Self::indenter_force`] in N (for the
+    /// half model those of the whole body).
+    pub fn loads(&self) -> (f64, f64, f64) {
+        let f = self.indenter_force();
+        (f[2], -f[0], f[1])
     }
 
     fn record(&mut self) {

@@ -240,7 +240,7 @@ impl<'a> Shot<'a> {
                 centre: s.centre,
                 radius: s.radius,
                 velocity: s.velocity,
-                force: run.sim.tool_forces.first().copied().unwrap_or([0.0; 3]),
+                force: run.indenter_force(),
                 load: [l, t, lat],
             }),
         }

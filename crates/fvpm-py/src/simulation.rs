@@ -712,13 +712,7 @@ impl PySimulation {
         PyIndenter {
             position: s.centre,
             velocity: s.velocity,
-            force: self
-                .run
-                .sim
-                .tool_forces
-                .first()
-                .copied()
-                .unwrap_or([0.0; 3]),
+            force: self.run.indenter_force(),
             load: (l, f, lat),
             radius: s.radius,
             motion: motion_name(&s.motion),
@@ -946,7 +940,8 @@ fn write_results(
 
 /// A snapshot of the indenter (a rigid sphere), from `Simulation.indenter`.
 ///
-/// Forces in N: `force` is the force of the specimen on the indenter at the last step;
+/// Forces in N: `force` is the force of the specimen on the indenter at the last step (of
+/// the whole specimen in a half model: twice the half's x and z components, y = 0);
 /// `load` = (L, F, lateral) = (force_z, −force_x, force_y): the normal load, the force
 /// resisting the slide along +x, and the lateral force.
 #[pyclass(frozen, module = "fvpm", name = "Indenter")]

@@ -81,7 +81,8 @@ def box_geometry(
 class Indenter:
     """A snapshot of the indenter (a rigid sphere), from :attr:`Simulation.indenter`.
 
-    ``force`` is the force of the specimen on the indenter at the last step (N);
+    ``force`` is the force of the specimen on the indenter at the last step (N; in a half
+    model that of the whole specimen: twice the half's x and z components, y = 0);
     ``load`` = (L, F, lateral) = (force_z, -force_x, force_y).
     """
 
