@@ -26,7 +26,9 @@
 
 use fvpm_core::material::Material;
 use fvpm_core::scene::box_lattice;
-use fvpm_core::solver::{Kind, Setup, Simulation, SolverOptions, SymmetryPlane, VelocityBc};
+use fvpm_core::solver::{
+    Kind, Setup, Simulation, SolverError, SolverOptions, SymmetryPlane, VelocityBc,
+};
 
 const DX: f64 = 1e-4;
 const RATE: f64 = 1e5;
@@ -65,6 +67,11 @@ fn triaxiality(sim: &Simulation, i: usize) -> f64 {
 struct Outcome {
     /// ε_p of each particle at its deletion (None: never deleted).
     eps_at_deletion: Vec<Option<f64>>,
+    /// ε_p of every particle when the block failed: at its deletion, or for a particle
+    /// left without neighbours by the deletions around it (the run then stops), its last.
+    eps_at_failure: Vec<f64>,
+    /// The run stopped on a particle isolated by its neighbours' deletion.
+    fragments: bool,
     /// Plastic-strain-weighted mean triaxiality per particle up to deletion.
     mean_triax: Vec<f64>,
     mass_error: f64,
@@ -115,9 +122,19 @@ fn pull(per_side: usize) -> Outcome {
     let mut weighted = vec![0.0; n];
     let mut last_eps = vec![0.0; n];
     let mut steps = 0;
+    let mut fragments = false;
     // until every particle is deleted or the stretch is e³ (ε = 3, 30 % past ε_f)
     while sim.particles.active.iter().any(|&a| a) && sim.planes[3].position < 3f64.exp() * top {
-        sim.step().unwrap_or_else(|e| panic!("solver error: {e}"));
+        match sim.step() {
+            Ok(()) => {}
+            // the first deletions can leave a neighbour with no overlap: the block has
+            // come apart, and the survivors' strain is what they failed at
+            Err(SolverError::Isolated { .. }) if sim.removed.count > 0 => {
+                fragments = true;
+                break;
+            }
+            Err(e) => panic!("solver error at step {steps}: {e}"),
+        }
         steps += 1;
         for i in 0..n {
             let p = &sim.particles;
@@ -146,7 +163,12 @@ fn pull(per_side: usize) -> Outcome {
         .filter(|&i| sim.particles.active[i])
         .map(|i| sim.particles.mass[i])
         .sum();
+    let eps_at_failure = (0..n)
+        .map(|i| eps_at_deletion[i].unwrap_or(sim.particles.eps_p[i]))
+        .collect();
     Outcome {
+        eps_at_failure,
+        fragments,
         mean_triax: (0..n)
             .map(|i| weighted[i] / last_eps[i].max(f64::MIN_POSITIVE))
             .collect(),
@@ -165,9 +187,9 @@ fn measure(per_side: usize) -> (f64, f64, f64) {
     assert!((reference - 2.321).abs() < 1e-3, "ε_f(1/3) = {reference}");
     let out = pull(per_side);
     let errs: Vec<f64> = out
-        .eps_at_deletion
+        .eps_at_failure
         .iter()
-        .map(|e| e.map_or(f64::INFINITY, |e| e / reference - 1.0))
+        .map(|e| e / reference - 1.0)
         .collect();
     let worst = errs.iter().fold(0.0_f64, |a, e| a.max(e.abs()));
     let triax_worst = out
@@ -176,14 +198,10 @@ fn measure(per_side: usize) -> (f64, f64, f64) {
         .fold(0.0_f64, |a, t| a.max((t - 1.0 / 3.0).abs()));
     let deleted = out.eps_at_deletion.iter().filter(|e| e.is_some()).count();
     let lo = errs.iter().cloned().fold(f64::INFINITY, f64::min);
-    let hi = errs
-        .iter()
-        .cloned()
-        .filter(|e| e.is_finite())
-        .fold(f64::NEG_INFINITY, f64::max);
+    let hi = errs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     println!(
         "homogeneous tension, {0}x{0}x{0} block (eighth model of {1}x{1}x{1}): {2} steps, \
-         stretch {3:.2}, ε_f(1/3) = {reference:.4}, {deleted}/{4} deleted, ε_p at deletion \
+         stretch {3:.2}, ε_f(1/3) = {reference:.4}, {deleted}/{4} deleted{9}, ε_p at failure \
          {5:.4}..{6:.4} (worst {7:+.3} %), mean σ* worst offset {triax_worst:.2e}, mass error \
          {8:.1e}",
         per_side,
@@ -194,7 +212,12 @@ fn measure(per_side: usize) -> (f64, f64, f64) {
         reference * (1.0 + lo),
         reference * (1.0 + hi),
         100.0 * worst,
-        out.mass_error
+        out.mass_error,
+        if out.fragments {
+            " (the rest isolated by their neighbours' deletion)"
+        } else {
+            ""
+        }
     );
     (worst, triax_worst, out.mass_error)
 }
@@ -215,15 +238,15 @@ fn homogeneous_tension_fails_at_the_table_strain() {
     assert!(mass < 1e-13, "mass error {mass}");
 }
 
-/// The 8 × 8 × 8 block misses (measured Dec 13 2026): the triaxiality spreads from
-/// 0.31–0.37 at ε_p 0.36 to −0.1…+0.6 by ε_p 2, the layers slide laterally against one
-/// another (σ_yz, σ_zx up to 40 MPa at ε_p 1.4 in the 4 × 4 × 4 block), and ε_p at deletion
-/// spans 2.128–2.531 (−8.3 … +9.0 %) with 3 of the 64 particles not deleted by ε = 3 (the
-/// 4 × 4 × 4 eighth model, 12 849 steps); more Riemann dissipation makes it worse, none does not
-/// cure it, CFL 0.25 delays it. A discrete instability of the strongly stretched lattice
-/// (axial spacing 10Δx, lateral 0.3Δx), not understood yet (`docs/validation.md`).
+/// The 8 × 8 × 8 block (4 × 4 × 4 eighth model): the free-surface layers are one-sided in
+/// x or y, so their gradient correction C_i is far from I; its blending toward I used to be
+/// decided on the row sums of C, which grow with the boxes' aspect ratio (C_ab scales by
+/// λ_b/λ_a under a stretch diag(λ)) and crossed `max_correction` at a stretch of ≈ 2.5: the
+/// triaxiality then spread to −0.1…0.6 and ε_p at failure to −8.3 … +9.0 %. The norm is now
+/// taken in the boxes' own axes (`docs/validation.md`, "Homogeneous tension"). Every
+/// particle must fail (be deleted, or be left without neighbours by the deletions around it,
+/// when the run stops) at ε_f(1/3) within 1 %.
 #[test]
-#[ignore = "misses: ε_p at deletion spans -8.3..+9.0 % of ε_f(1/3) in the 8x8x8 block, 3/64 not deleted"]
 fn homogeneous_tension_larger_block() {
     let (worst, triax, _) = measure(4);
     assert!(

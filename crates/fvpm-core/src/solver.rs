@@ -1263,6 +1263,8 @@ impl Simulation {
         let max_corr = self.options.max_correction;
         let (xe, ve, ae) = (&self.ghosts.x, &self.ghosts.v, &self.ghosts.active);
         let material_volume = self.options.material_volume;
+        let h3 = &self.ghosts.h3;
+        let per_axis = self.options.h_per_axis;
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -1301,15 +1303,26 @@ impl Simulation {
                 // C_i = V_i M_i⁻ᵀ, blended toward I where its norm exceeds λ_max (one-sided
                 // stencils): C' = I + θ(C − I) keeps ‖C'‖∞ ≤ λ_max. Any C_i keeps the scheme
                 // energy-conjugate as long as L_i = G_i C_iᵀ/V_i and the force (S1) use the same.
+                // With per-axis boxes the norm is taken of C̃ = H C H⁻¹, H = diag(h_ia): under
+                // a stretch diag(λ) the lattice's C_ab scales by λ_b/λ_a and C̃ stays the
+                // same, so the blending does not switch on with the boxes' aspect ratio (it
+                // did at an aspect of ≈ 4 in the homogeneous-tension block and broke its
+                // homogeneity). Blending C̃ and blending C are the same operation.
                 if let Some(mi) = inv {
                     let mut c: Mat3 =
                         std::array::from_fn(|a| std::array::from_fn(|b| vol * mi[b][a]));
-                    let norm = c
+                    let ct: Mat3 = if per_axis {
+                        let hh = h3[i];
+                        std::array::from_fn(|a| std::array::from_fn(|b| c[a][b] * hh[a] / hh[b]))
+                    } else {
+                        c
+                    };
+                    let norm = ct
                         .iter()
                         .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
                         .fold(0.0, f64::max);
                     if norm > max_corr {
-                        let dev = c
+                        let dev = ct
                             .iter()
                             .enumerate()
                             .map(|(a, r)| {
