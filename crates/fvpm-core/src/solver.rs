@@ -859,6 +859,8 @@ impl Simulation {
                 )));
             }
         }
+        // sorted, for the capture's lookup (S6′)
+        sim.on_plane.sort_unstable();
         sim.tool_forces = vec![[0.0; 3]; sim.tools.len()];
         sim.update_geometry(true);
         for i in 0..n {
@@ -1595,21 +1597,23 @@ impl Simulation {
             return None;
         }
         let p = &self.particles;
-        let mut caught = Vec::new();
-        for (k, pl) in self.planes.iter().enumerate() {
-            for i in 0..p.len() {
-                let d = pl.distance(&p.x[i]);
-                if p.active[i] && p.kind[i] != Kind::Fixed && d <= 0.0 && d > -0.5 * p.h[i] {
-                    caught.push((i as u32, k as u8));
-                }
-            }
-        }
-        if !caught.is_empty() {
-            // those already on a plane sit at distance 0 every step
-            let held: std::collections::HashSet<(u32, u8)> =
-                self.on_plane.iter().copied().collect();
-            caught.retain(|c| !held.contains(c));
-        }
+        // `on_plane` is kept sorted: those already held sit at distance 0 every step
+        let held = &self.on_plane;
+        let caught: Vec<(u32, u8)> = (0..p.len())
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                self.planes.iter().enumerate().filter_map(move |(k, pl)| {
+                    let d = pl.distance(&p.x[i]);
+                    let c = (i as u32, k as u8);
+                    (p.active[i]
+                        && p.kind[i] != Kind::Fixed
+                        && d <= 0.0
+                        && d > -0.5 * p.h[i]
+                        && held.binary_search(&c).is_err())
+                    .then_some(c)
+                })
+            })
+            .collect();
         if caught.is_empty() {
             return None;
         }
@@ -1624,6 +1628,7 @@ impl Simulation {
             p.v[i][a] = pl.velocity;
         }
         self.on_plane.extend(caught);
+        self.on_plane.sort_unstable();
         Some(loss)
     }
 

@@ -361,6 +361,7 @@ impl Simulation {
             )));
         }
         self.on_plane = s.on_plane;
+        self.on_plane.sort_unstable();
         self.h0 = s.h0;
         self.deformation = s.deformation;
         self.energies_live_since = s.energies_live_since;
