@@ -606,3 +606,34 @@ fn tension_case_is_the_tension_test_set_up() {
     assert!(run.sim.options.damage_deletion);
     assert_eq!(run.sim.materials[0].damage.unwrap().d1, 0.4);
 }
+
+/// `[material.heating]` in a scratch case: parsed with β defaulting to 0.9, and an
+/// impossible Taylor–Quinney coefficient is named by its key.
+#[test]
+fn heating_is_parsed_and_bad_heating_is_named() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/scratch.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let seed = case::parse(&text, "scratch.toml", &[]).unwrap().0;
+    assert!(
+        seed.material.heating.is_none(),
+        "the seed case is isothermal"
+    );
+    let heated = format!("{text}\n[material.heating]\nspecific_heat = 385.0\n");
+    let (c, _) = case::parse(&heated, "scratch.toml", &[]).unwrap();
+    let h = c.material.heating.expect("heating");
+    assert_eq!((h.specific_heat, h.taylor_quinney), (385.0, 0.9));
+    for (bad, key) in [
+        ("taylor_quinney = 1.5", "heating.taylor_quinney"),
+        ("specific_heat = 0.0", "heating.specific_heat"),
+    ] {
+        let t = format!("{text}\n[material.heating]\nspecific_heat = 385.0\n{bad}\n");
+        let t = t.replace(
+            "specific_heat = 385.0\nspecific_heat = 0.0",
+            "specific_heat = 0.0",
+        );
+        let e = case::parse(&t, "scratch.toml", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("scratch.toml") && e.contains(key), "{bad}: {e}");
+    }
+}

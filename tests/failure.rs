@@ -1,4 +1,5 @@
-//! Deletion in homogeneous uniaxial tension (issue 3, validation 5).
+//! Deletion in homogeneous uniaxial tension (issue 3, validation 5), and adiabatic heating
+//! (T1) checked in the same stretch.
 //!
 //! A block of seed copper (Tables 1–3) is stretched homogeneously along z until it fails.
 //! Johnson–Cook damage D = Σ Δε_p/ε_f(σ*) with σ* = −p/σ_eq = 1/3 in uniaxial tension gives
@@ -24,7 +25,7 @@
 //! tolerance), the mean triaxiality over the plastic history within 0.01 of 1/3, mass
 //! conserved through the deletions to round-off, and no solver error on the way.
 
-use fvpm_core::material::Material;
+use fvpm_core::material::{von_mises, Heating, Material};
 use fvpm_core::scene::box_lattice;
 use fvpm_core::solver::{
     Kind, Setup, Simulation, SolverError, SolverOptions, SymmetryPlane, VelocityBc,
@@ -77,11 +78,20 @@ struct Outcome {
     mass_error: f64,
     steps: u64,
     final_stretch: f64,
+    /// The simulation where the pull ended.
+    sim: Simulation,
 }
 
-fn pull(per_side: usize) -> Outcome {
+/// Seed copper, quasi-static (ε̇₀ above the test's rate, so the D4 term is ln 1 = 0).
+fn quasi_static_copper() -> Material {
     let mut material = Material::copper_seed();
     material.strength.eps_dot_0 = 10.0 * RATE;
+    material
+}
+
+/// Pull the eighth-model block of `per_side`³ particles of `material` homogeneously along z
+/// until every particle is deleted or the stretch reaches `max_stretch`.
+fn pull(per_side: usize, material: Material, max_stretch: f64) -> Outcome {
     let top = per_side as f64 * DX;
     let spec = box_lattice([0.0; 3], [top; 3], DX, 0.75).expect("lattice");
     let n = spec.len();
@@ -123,8 +133,7 @@ fn pull(per_side: usize) -> Outcome {
     let mut last_eps = vec![0.0; n];
     let mut steps = 0;
     let mut fragments = false;
-    // until every particle is deleted or the stretch is e³ (ε = 3, 30 % past ε_f)
-    while sim.particles.active.iter().any(|&a| a) && sim.planes[3].position < 3f64.exp() * top {
+    while sim.particles.active.iter().any(|&a| a) && sim.planes[3].position < max_stretch * top {
         match sim.step() {
             Ok(()) => {}
             // the first deletions can leave a neighbour with no overlap: the block has
@@ -176,6 +185,7 @@ fn pull(per_side: usize) -> Outcome {
         mass_error: ((left + removed) / m0 - 1.0).abs(),
         steps,
         final_stretch: sim.planes[3].position / top,
+        sim,
     }
 }
 
@@ -185,7 +195,8 @@ fn measure(per_side: usize) -> (f64, f64, f64) {
     let damage = Material::copper_seed().damage.expect("seed damage");
     let reference = failure_strain(&damage, 1.0 / 3.0);
     assert!((reference - 2.321).abs() < 1e-3, "ε_f(1/3) = {reference}");
-    let out = pull(per_side);
+    // until every particle is deleted or the stretch is e³ (ε = 3, 30 % past ε_f)
+    let out = pull(per_side, quasi_static_copper(), 3f64.exp());
     let errs: Vec<f64> = out
         .eps_at_failure
         .iter()
@@ -255,4 +266,98 @@ fn homogeneous_tension_larger_block() {
         100.0 * worst
     );
     assert!(triax < 0.01, "mean triaxiality off 1/3 by {triax}");
+}
+
+/// Reference for T1: T(ε) from dT/dε = β σ_y(ε, T)/(ρ₀ c), with the JC flow stress
+/// σ_y = (A + B εⁿ)(1 − T*^m), T* = (T − T_room)/(T_melt − T_room) written out here (C = 0),
+/// integrated by classical Runge–Kutta in 20 000 steps from T_room at ε = 0. Plastic flow is
+/// isochoric, so the density is ρ₀ up to the elastic dilatation (σ/3K ≈ 1e-3 here).
+fn heated_temperature(m: &Material, eps: f64) -> f64 {
+    let j = &m.strength;
+    let heat = m.heating.expect("heating");
+    let rho_c = m.elastic.density * heat.specific_heat;
+    let slope = |e: f64, t: f64| {
+        let t_star = ((t - j.t_room) / (j.t_melt - j.t_room)).clamp(0.0, 1.0);
+        heat.taylor_quinney * (j.a + j.b * e.max(0.0).powf(j.n)) * (1.0 - t_star.powf(j.m)) / rho_c
+    };
+    let steps = 20_000;
+    let de = eps / steps as f64;
+    let mut t = j.t_room;
+    for k in 0..steps {
+        let e = k as f64 * de;
+        let k1 = slope(e, t);
+        let k2 = slope(e + 0.5 * de, t + 0.5 * de * k1);
+        let k3 = slope(e + 0.5 * de, t + 0.5 * de * k2);
+        let k4 = slope(e + de, t + de * k3);
+        t += de / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+    t
+}
+
+/// Adiabatic heating (T1): the 2 × 2 × 2 block of seed copper without damage, c = 385
+/// J/(kg K), β = 0.9, stretched homogeneously to ε = 2. The temperature rise must follow the
+/// reference ODE within 0.5 % and the stress must sit on the thermally softened yield surface
+/// within 0.5 %. The softening at ε = 2 is ≈ 15 %, so a run that heated but did not feed T
+/// back into the strength would fail the second check; the isothermal control (no `heating`)
+/// must keep T = T_room exactly and σ_eq on the unsoftened surface.
+#[test]
+fn adiabatic_heating_follows_the_plastic_work() {
+    let mut material = quasi_static_copper();
+    material.damage = None;
+    let iso = pull(1, material, 2f64.exp());
+    material.heating = Some(Heating {
+        specific_heat: 385.0,
+        taylor_quinney: 0.9,
+    });
+    let hot = pull(1, material, 2f64.exp());
+    let j = material.strength;
+    for (label, out) in [("isothermal", &iso), ("heated", &hot)] {
+        let p = &out.sim.particles;
+        assert!(
+            p.active.iter().all(|&a| a),
+            "{label}: a particle was deleted"
+        );
+        for i in 0..p.len() {
+            let eps = p.eps_p[i];
+            assert!(eps > 1.9, "{label}: ε_p = {eps} after a stretch of e²");
+            let unsoftened = j.a + j.b * eps.powf(j.n);
+            let sigma = von_mises(&p.s[i]);
+            if out.sim.materials[0].heating.is_none() {
+                assert_eq!(p.temperature[i], j.t_room, "isothermal T changed");
+                let err = sigma / unsoftened - 1.0;
+                assert!(
+                    err.abs() < 5e-3,
+                    "isothermal σ_eq off by {:.3} %",
+                    100.0 * err
+                );
+                continue;
+            }
+            let t_ref = heated_temperature(&material, eps);
+            let rise_err = (p.temperature[i] - j.t_room) / (t_ref - j.t_room) - 1.0;
+            let t_star = (t_ref - j.t_room) / (j.t_melt - j.t_room);
+            let softened = unsoftened * (1.0 - t_star.powf(j.m));
+            let sigma_err = sigma / softened - 1.0;
+            println!(
+                "heated block: ε_p {eps:.4}, T {:.2} K against {t_ref:.2} K (rise {:+.3} %), \
+                 σ_eq {:.2} MPa against {:.2} MPa softened ({:+.3} %), {:.2} MPa unsoftened",
+                p.temperature[i],
+                100.0 * rise_err,
+                sigma * 1e-6,
+                softened * 1e-6,
+                100.0 * sigma_err,
+                unsoftened * 1e-6
+            );
+            assert!(softened < 0.9 * unsoftened, "softening too weak to test");
+            assert!(
+                rise_err.abs() < 5e-3,
+                "T rise off by {:.3} %",
+                100.0 * rise_err
+            );
+            assert!(
+                sigma_err.abs() < 5e-3,
+                "σ_eq off by {:.3} %",
+                100.0 * sigma_err
+            );
+        }
+    }
 }

@@ -1,8 +1,8 @@
 //! What the optional physics costs, on and off: one full `Simulation::step` of the seed
 //! scratch (full model, the sphere pressed in and sliding) with each option switched on alone,
 //! all of them on, and all off; then the stress-update kernel (S4) alone, where the thermal
-//! term can be timed too (the solver has no temperature field: it evaluates the strength at
-//! T = 0 K, below T_room, so the thermal factor is exactly 1 there).
+//! softening can be timed at a prescribed temperature (in the full step it is reached only
+//! through the heating of the plastic work, T1).
 //!
 //! `cargo run --release -p fvpm-benches --example physcost [rounds] [steps] [key=value …]`
 //! (defaults 7 rounds of 8 steps; the overrides go to `cases/scratch.toml`, run from the
@@ -14,7 +14,8 @@
 //! "all off".
 //!
 //! Variants: strain rate C = 0.025 (ε̇₀ = 1 /s), friction μ = 0.3, damage accumulation (seed
-//! D1…D5, deletion off), all three on; "off" is C = 0, μ = 0, no damage model, no deletion.
+//! D1…D5, deletion off), adiabatic heating (c = 385 J/(kg K), β = 0.9), all four on; "off"
+//! is C = 0, μ = 0, no damage model, no deletion, no heating.
 
 #![allow(clippy::field_reassign_with_default)] // exploratory study tool
 
@@ -22,7 +23,7 @@ use std::time::Instant;
 
 use fvpm_core::case;
 use fvpm_core::contact::Tool;
-use fvpm_core::material::{self, Material};
+use fvpm_core::material::{self, Heating, Material};
 use fvpm_core::scratch::ScratchRun;
 use fvpm_core::solver::Simulation;
 use rayon::prelude::*;
@@ -32,15 +33,17 @@ struct Options {
     rate: bool,
     friction: bool,
     damage: bool,
+    heating: bool,
 }
 
 const OFF: Options = Options {
     rate: false,
     friction: false,
     damage: false,
+    heating: false,
 };
 
-const VARIANTS: [(&str, Options); 5] = [
+const VARIANTS: [(&str, Options); 6] = [
     ("all off", OFF),
     ("strain rate C = 0.025", Options { rate: true, ..OFF }),
     (
@@ -58,11 +61,19 @@ const VARIANTS: [(&str, Options); 5] = [
         },
     ),
     (
+        "heating c = 385, beta = 0.9",
+        Options {
+            heating: true,
+            ..OFF
+        },
+    ),
+    (
         "all on",
         Options {
             rate: true,
             friction: true,
             damage: true,
+            heating: true,
         },
     ),
 ];
@@ -83,6 +94,10 @@ fn configure(sim: &mut Simulation, o: Options) {
     } else {
         None
     };
+    m.heating = o.heating.then_some(Heating {
+        specific_heat: 385.0,
+        taylor_quinney: 0.9,
+    });
     sim.options.damage_deletion = false;
     for t in sim.tools.iter_mut() {
         if let Tool::Sphere(s) = t {

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::contact::Surface;
 use crate::material::Material;
 use crate::scene::ScratchSpecimenParams;
 use crate::solver::SolverOptions;
@@ -119,6 +120,11 @@ pub struct Indenter {
     pub friction: f64,
     /// Hold time at the bottom before sliding (s).
     pub dwell: f64,
+    /// The particles' point the sphere pushes: `"box"` (the box face, C1; `depth` counted
+    /// from the box tops, `Specimen::surface_z`) or `"material"` (half a particle size from
+    /// the centre, C1′; `depth` counted from the material's surface, the top particles'
+    /// centres plus half their spacing).
+    pub contact_surface: Surface,
 }
 
 impl Default for Indenter {
@@ -135,6 +141,7 @@ impl Default for Indenter {
             damping: 0.1,
             friction: 0.0,
             dwell: 0.0,
+            contact_surface: Surface::Box,
         }
     }
 }
@@ -178,6 +185,8 @@ pub fn resolve_output_dir(file: &Path, dir: &Path, out: Option<&Path>) -> PathBu
 }
 
 /// A case of either kind, as read from a file (see [`load_any`]).
+// made once per run and matched at once: the variants' size difference costs nothing
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyCase {
     /// No top-level `scene` key: a scratch case ([`Case`]).
@@ -206,6 +215,7 @@ pub fn load_any(path: &Path, overrides: &[String]) -> Result<AnyCase, CaseError>
 }
 
 /// A parsed and validated case of either kind, with its effective text.
+#[allow(clippy::large_enum_variant)] // as AnyCase
 #[derive(Debug, Clone)]
 pub enum ParsedCase {
     Scratch(Case, String),

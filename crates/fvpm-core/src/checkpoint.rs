@@ -7,7 +7,8 @@
 //! * `/` attributes: `format`, `version`, `case` (the effective case TOML), `time` (s),
 //!   `step`, `wall_seconds` (wall time of the run so far).
 //! * `/solver`: the [`SolverState`] — the particle arrays (`x`, `v`, `h`, `mass`, `rho`,
-//!   `pressure`, `s` (N, 6), `eps_p`, `eps_dot_p`, `damage`, `material` u16, `kind` i64 with
+//!   `pressure`, `s` (N, 6), `eps_p`, `eps_dot_p`, `damage`, `temperature` (K, since version 4),
+//!   `material` u16, `kind` i64 with
 //!   −1 free, −2 fixed, g ≥ 0 prescribed by group g, `active` u8, `id` u64), the carried
 //!   solver arrays (`accel`, `contact_force`, `velocity_gradient` and `correction` (N, 9)),
 //!   the neighbour list (`nb_offsets` u64, `nb_index`, `nb_rev` u32), the cached geometry
@@ -37,7 +38,7 @@ use crate::solver::state::SolverState;
 use crate::solver::{Energies, Kind, Particles, Removed, SolverError};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -149,6 +150,7 @@ pub fn write(
         h5::put(&g, "eps_p", &p.eps_p, &[n], Some("1"))?;
         h5::put(&g, "eps_dot_p", &p.eps_dot_p, &[n], Some("1/s"))?;
         h5::put(&g, "damage", &p.damage, &[n], Some("1"))?;
+        h5::put(&g, "temperature", &p.temperature, &[n], Some("K"))?;
         h5::put(&g, "material", &p.material, &[n], None)?;
         let kinds: Vec<i64> = p.kind.iter().map(|&k| kind_code(k)).collect();
         h5::put(&g, "kind", &kinds, &[n], None)?;
@@ -311,6 +313,7 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         eps_p: get("eps_p")?,
         eps_dot_p: get("eps_dot_p")?,
         damage: get("damage")?,
+        temperature: get("temperature")?,
         material: h5::get::<u16>(&g, "material", &[n]).map_err(ctx)?,
         kind: kinds,
         active: h5::get::<u8>(&g, "active", &[n])

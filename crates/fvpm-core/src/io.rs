@@ -77,6 +77,8 @@ pub struct Summary {
     pub pileup_height_m: f64,
     pub crest_distance_m: f64,
     pub max_penetration_fraction: f64,
+    /// Highest temperature of a present particle at the end (K): T_room without heating.
+    pub max_temperature_K: f64,
     pub neighbour_builds: u64,
     pub finished: bool,
     pub error: Option<String>,
@@ -152,6 +154,14 @@ pub fn summary(
         pileup_height_m: groove.pileup_m,
         crest_distance_m: groove.crest_distance_m,
         max_penetration_fraction: run.max_penetration_fraction(),
+        max_temperature_K: sim
+            .particles
+            .temperature
+            .iter()
+            .zip(&sim.particles.active)
+            .filter(|(_, &a)| a)
+            .map(|(&t, _)| t)
+            .fold(f64::NAN, f64::max),
         neighbour_builds: sim.neighbour_builds,
         finished: run.finished(),
         error,

@@ -719,6 +719,62 @@ pub fn damage_increment(delta_eps_p: f64, failure_strain: f64) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Adiabatic heating
+// ---------------------------------------------------------------------------------------------
+
+/// Adiabatic heating by plastic work (optional; absent: the run is isothermal at T_room).
+/// Per unit volume, the fraction β (Taylor–Quinney) of the plastic work of a step becomes
+/// heat, with no conduction (`docs/theory.md` §2, T1):
+///
+/// ```text
+/// ρ c ΔT = β σ_y Δε_p                                                          (T1)
+/// ```
+///
+/// The temperature then softens the JC strength through T* and raises the failure strain
+/// through D5. Conduction is left out: at the seed's 100 m/s the diffusion length √(κ t)
+/// over the time a particle spends under the sphere (~4 µs, κ ≈ 1.1e-4 m²/s for copper) is
+/// ~20 µm, one particle spacing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Heating {
+    /// Specific heat c (J/(kg·K)), > 0 (copper: 385).
+    pub specific_heat: f64,
+    /// Taylor–Quinney coefficient β in [0, 1]: the fraction of plastic work turned into heat
+    /// (default 0.9).
+    #[serde(default = "Heating::default_taylor_quinney")]
+    pub taylor_quinney: f64,
+}
+
+impl Heating {
+    fn default_taylor_quinney() -> f64 {
+        0.9
+    }
+
+    /// Checks c > 0 and β in [0, 1], both finite.
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        const M: &str = "heating";
+        positive(M, "specific_heat", self.specific_heat)?;
+        finite(M, "taylor_quinney", self.taylor_quinney)?;
+        if !(0.0..=1.0).contains(&self.taylor_quinney) {
+            return Err(invalid(
+                M,
+                "taylor_quinney",
+                self.taylor_quinney,
+                "must be in [0, 1]",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Temperature rise ΔT = β σ_y Δε_p/(ρ c) (K) of a plastic step (T1), from the flow
+    /// stress `yield_stress` (Pa) the step ended on, its plastic strain increment and the
+    /// density (kg/m³).
+    pub fn temperature_rise(&self, yield_stress: f64, delta_eps_p: f64, density: f64) -> f64 {
+        self.taylor_quinney * yield_stress * delta_eps_p / (density * self.specific_heat)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Bundled material
 // ---------------------------------------------------------------------------------------------
 
@@ -736,6 +792,9 @@ pub struct Material {
     /// Johnson–Cook damage, if failure is modelled (absent: no damage).
     #[serde(default)]
     pub damage: Option<JohnsonCookDamage>,
+    /// Adiabatic heating by plastic work (absent: isothermal at `strength.t_room`).
+    #[serde(default)]
+    pub heating: Option<Heating>,
 }
 
 impl Material {
@@ -746,6 +805,9 @@ impl Material {
         if let Some(d) = &self.damage {
             d.validate()?;
         }
+        if let Some(h) = &self.heating {
+            h.validate()?;
+        }
         Ok(())
     }
 
@@ -753,10 +815,10 @@ impl Material {
     /// E = 124 GPa, ν = 0.34; A = 90 MPa, B = 292 MPa, n = 0.31, C = 0 (rate-independent
     /// strength, as in the seed); D1…D5 = 0.54, 4.89, −3.03, 0.014, 1.12.
     ///
-    /// The seed run is isothermal ("thermal off"): evaluate at T = `t_room`, where the thermal
-    /// factor is exactly 1. The seed gives no m, T_room, T_melt; the JC 1983 OFHC values
-    /// (m = 1.09, T_room = 294 K, T_melt = 1356 K) are filled in so that heating could be
-    /// switched on later, and ε̇₀ = 1 /s (it still matters through D4 in the damage).
+    /// The seed run is isothermal (no `heating`): every particle stays at T = `t_room`, where
+    /// the thermal factor is exactly 1. The seed gives no m, T_room, T_melt; the JC 1983 OFHC
+    /// values (m = 1.09, T_room = 294 K, T_melt = 1356 K) are filled in so that heating can be
+    /// switched on ([`Heating`]), and ε̇₀ = 1 /s (it still matters through D4 in the damage).
     pub fn copper_seed() -> Material {
         Material {
             elastic: Elastic {
@@ -782,6 +844,7 @@ impl Material {
                 d4: 0.014,
                 d5: 1.12,
             }),
+            heating: None,
         }
     }
 
@@ -809,6 +872,7 @@ impl Material {
                 t_melt: 1356.0,
             },
             damage: None,
+            heating: None,
         }
     }
 

@@ -14,6 +14,7 @@
 //! | `/particles/von_mises` | (N,) f64 | Pa | equivalent stress |
 //! | `/particles/plastic_strain` | (N,) f64 | 1 | equivalent plastic strain |
 //! | `/particles/damage` | (N,) f64 | 1 | Johnson–Cook damage (deleted at 1) |
+//! | `/particles/temperature` | (N,) f64 | K | temperature (T_room unless the material has `heating`) |
 //! | `/particles/h` | (N,) f64 | m | box half-width |
 //! | `/particles/volume` | (N,) f64 | m³ | m_i/ρ_i |
 //! | `/particles/id` | (N,) u64 | 1 | stable identifiers |
@@ -153,6 +154,7 @@ const PARTICLE_FIELDS: &[Field] = &[
     ("von_mises", "Scalar", 1, "Float", 8),
     ("plastic_strain", "Scalar", 1, "Float", 8),
     ("damage", "Scalar", 1, "Float", 8),
+    ("temperature", "Scalar", 1, "Float", 8),
     ("h", "Scalar", 1, "Float", 8),
     ("volume", "Scalar", 1, "Float", 8),
     ("id", "Scalar", 1, "UInt", 8),
@@ -278,6 +280,7 @@ pub fn write_shot(path: &Path, shot: &Shot, case_text: &str) -> std::io::Result<
         h5::put(&g, "von_mises", &vm, &[n], Some("Pa"))?;
         h5::put(&g, "plastic_strain", &p.eps_p, &[n], Some("1"))?;
         h5::put(&g, "damage", &p.damage, &[n], Some("1"))?;
+        h5::put(&g, "temperature", &p.temperature, &[n], Some("K"))?;
         h5::put(&g, "h", &p.h, &[n], Some("m"))?;
         let vol: Vec<f64> = p.mass.iter().zip(&p.rho).map(|(m, r)| m / r).collect();
         h5::put(&g, "volume", &vol, &[n], Some("m^3"))?;
@@ -313,6 +316,7 @@ pub struct SnapshotData {
     pub stress: Vec<f64>,
     pub plastic_strain: Vec<f64>,
     pub damage: Vec<f64>,
+    pub temperature: Vec<f64>,
     pub h: Vec<f64>,
     pub volume: Vec<f64>,
     pub id: Vec<u64>,
@@ -351,6 +355,7 @@ pub fn read_snapshot(path: &Path) -> Result<SnapshotData, String> {
         stress: h5::get(&g, "stress", &[n, 6]).map_err(ctx)?,
         plastic_strain: h5::get(&g, "plastic_strain", &[n]).map_err(ctx)?,
         damage: h5::get(&g, "damage", &[n]).map_err(ctx)?,
+        temperature: h5::get(&g, "temperature", &[n]).map_err(ctx)?,
         h: h5::get(&g, "h", &[n]).map_err(ctx)?,
         volume: h5::get(&g, "volume", &[n]).map_err(ctx)?,
         id: h5::get(&g, "id", &[n]).map_err(ctx)?,

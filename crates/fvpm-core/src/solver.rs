@@ -389,6 +389,9 @@ pub struct Particles {
     pub eps_dot_p: Vec<f64>,
     /// Johnson–Cook damage D (failure at 1).
     pub damage: Vec<f64>,
+    /// Temperatures (K): the material's `strength.t_room` at the start, raised by plastic
+    /// work where the material has `heating` (T1), constant otherwise.
+    pub temperature: Vec<f64>,
     /// Material index of each particle into [`Simulation::materials`].
     pub material: Vec<u16>,
     /// How each particle moves.
@@ -792,6 +795,16 @@ impl Simulation {
             eps_p: vec![0.0; n],
             eps_dot_p: vec![0.0; n],
             damage: vec![0.0; n],
+            temperature: setup
+                .material
+                .iter()
+                .map(|&m| {
+                    setup
+                        .materials
+                        .get(m as usize)
+                        .map_or(0.0, |mm| mm.strength.t_room)
+                })
+                .collect(),
             material: setup.material.clone(),
             kind: setup.kind.clone(),
             active: vec![true; n],
@@ -1702,44 +1715,51 @@ impl Simulation {
             .zip(p.s.par_iter_mut())
             .zip(p.eps_p.par_iter_mut())
             .zip(p.eps_dot_p.par_iter_mut())
-            .zip(p.damage.par_iter_mut())
+            .zip(p.damage.par_iter_mut().zip(p.temperature.par_iter_mut()))
             .zip(plastic.par_iter_mut().zip(fails.par_iter_mut()))
             .enumerate()
-            .for_each(|(i, ((((((rho, pr), s), ep), edp), dmg), (wp, fail)))| {
-                if !act[i] {
-                    return;
-                }
-                let m = &materials[mat[i] as usize];
-                let c = &consts[mat[i] as usize];
-                let (d, _w) = strain_rate_and_spin(&l[i]);
-                let trd = d[0] + d[1] + d[2];
-                // S3: continuity and EOS
-                *rho *= (-dt * trd).exp();
-                *pr = c.bulk * (*rho / c.rho0 - 1.0);
-                // S4: objective elastic trial, then the return to the JC surface
-                let trial = hughes_winget_update(s, &l[i], dt, c.shear);
-                let r = m.radial_return(&trial, *ep, dt, 0.0);
-                *s = r.deviator;
-                *ep += r.delta_eps_p;
-                *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
-                if r.delta_eps_p > 0.0 {
-                    // the volume of the discrete stress power Σ_i V_i σ_i:L_i: S1–S2 are
-                    // conjugate with the geometric V_i (with `material_volume`, S2′, with
-                    // m_i/ρ_i); the two part where fixed boxes stretch, e.g. 1.3 % of the
-                    // work at ε_p = 0.2 on a 6³ cube
-                    let vol = if material_volume {
-                        mass[i] / *rho
-                    } else {
-                        vgeo[i]
-                    };
-                    *wp = vol * r.yield_stress * r.delta_eps_p;
-                    // (without a damage model nothing is evaluated: "damage off" is free)
-                    if let Some(dd) = m.step_damage(*pr, s, r.delta_eps_p, *edp, 0.0) {
-                        *dmg += dd;
+            .for_each(
+                |(i, ((((((rho, pr), s), ep), edp), (dmg, temp)), (wp, fail)))| {
+                    if !act[i] {
+                        return;
                     }
-                }
-                *fail = deletion && *dmg >= 1.0;
-            });
+                    let m = &materials[mat[i] as usize];
+                    let c = &consts[mat[i] as usize];
+                    let (d, _w) = strain_rate_and_spin(&l[i]);
+                    let trd = d[0] + d[1] + d[2];
+                    // S3: continuity and EOS
+                    *rho *= (-dt * trd).exp();
+                    *pr = c.bulk * (*rho / c.rho0 - 1.0);
+                    // S4: objective elastic trial, then the return to the JC surface
+                    let trial = hughes_winget_update(s, &l[i], dt, c.shear);
+                    // at the start-of-step temperature (T_room, i.e. T* = 0, without heating)
+                    let r = m.radial_return(&trial, *ep, dt, *temp);
+                    *s = r.deviator;
+                    *ep += r.delta_eps_p;
+                    *edp = if dt > 0.0 { r.delta_eps_p / dt } else { 0.0 };
+                    if r.delta_eps_p > 0.0 {
+                        // the volume of the discrete stress power Σ_i V_i σ_i:L_i: S1–S2 are
+                        // conjugate with the geometric V_i (with `material_volume`, S2′, with
+                        // m_i/ρ_i); the two part where fixed boxes stretch, e.g. 1.3 % of the
+                        // work at ε_p = 0.2 on a 6³ cube
+                        let vol = if material_volume {
+                            mass[i] / *rho
+                        } else {
+                            vgeo[i]
+                        };
+                        *wp = vol * r.yield_stress * r.delta_eps_p;
+                        // (without a damage model nothing is evaluated: "damage off" is free)
+                        if let Some(dd) = m.step_damage(*pr, s, r.delta_eps_p, *edp, *temp) {
+                            *dmg += dd;
+                        }
+                        // T1: adiabatic heating by the plastic work of the step
+                        if let Some(heat) = &m.heating {
+                            *temp += heat.temperature_rise(r.yield_stress, r.delta_eps_p, *rho);
+                        }
+                    }
+                    *fail = deletion && *dmg >= 1.0;
+                },
+            );
         let work = plastic.iter().sum();
         let failed = (0..n).filter(|&i| fails[i]).collect();
         (work, failed)

@@ -291,15 +291,17 @@ enum Field {
     Stress,
     PlasticStrain,
     Damage,
+    Temperature,
     Volumes,
 }
 
-const FIELDS: [Field; 6] = [
+const FIELDS: [Field; 7] = [
     Field::Positions,
     Field::Velocities,
     Field::Stress,
     Field::PlasticStrain,
     Field::Damage,
+    Field::Temperature,
     Field::Volumes,
 ];
 
@@ -325,6 +327,7 @@ impl Field {
             }
             Field::PlasticStrain => out.copy_from_slice(&p.eps_p),
             Field::Damage => out.copy_from_slice(&p.damage),
+            Field::Temperature => out.copy_from_slice(&p.temperature),
             Field::Volumes => {
                 for ((o, m), r) in out.iter_mut().zip(&p.mass).zip(&p.rho) {
                     *o = m / r;
@@ -338,7 +341,7 @@ impl Field {
 /// is fixed by N), so the views' data pointers stay valid for the object's lifetime.
 #[derive(Default)]
 struct Views {
-    floats: [Option<Box<[f64]>>; 6],
+    floats: [Option<Box<[f64]>>; 7],
     active: Option<Box<[bool]>>,
     ids: Option<Box<[u64]>>,
 }
@@ -655,6 +658,13 @@ impl PySimulation {
     #[getter]
     fn damage<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
         float_view(slf, Field::Damage)
+    }
+
+    /// Temperatures (K), shape (N,), float64: T_room unless the material has `heating`
+    /// (adiabatic heating by plastic work); a read-only view, refreshed by step/run.
+    #[getter]
+    fn temperature<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyAny>, BindingError> {
+        float_view(slf, Field::Temperature)
     }
 
     /// Particle volumes m_i/ρ_i (m³), shape (N,), float64; a read-only view, refreshed by

@@ -210,6 +210,7 @@ impl Simulation {
             ("plastic strains", p.eps_p.len()),
             ("plastic strain rates", p.eps_dot_p.len()),
             ("damage", p.damage.len()),
+            ("temperatures", p.temperature.len()),
             ("materials", p.material.len()),
             ("kinds", p.kind.len()),
             ("active flags", p.active.len()),

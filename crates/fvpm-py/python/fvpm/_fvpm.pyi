@@ -193,6 +193,9 @@ class Simulation:
     def damage(self) -> npt.NDArray[np.float64]:
         """Johnson-Cook damage (failure at 1), shape (N,), read-only view."""
     @property
+    def temperature(self) -> npt.NDArray[np.float64]:
+        """Temperatures (K), shape (N,), read-only view: T_room unless the material has heating."""
+    @property
     def volumes(self) -> npt.NDArray[np.float64]:
         """Volumes m/rho (m^3), shape (N,), read-only view."""
     @property
