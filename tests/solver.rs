@@ -531,7 +531,6 @@ fn indented_block(material: Material, steps: usize) -> Simulation {
         stiffness: 1.0,
         damping: 0.1,
         friction: 0.0,
-        surface: Default::default(),
     })];
     s.options.damage_deletion = false;
     let mut sim = Simulation::new(s).unwrap();

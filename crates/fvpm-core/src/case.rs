@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::contact::Surface;
 use crate::material::Material;
 use crate::scene::ScratchSpecimenParams;
 use crate::solver::SolverOptions;
@@ -120,11 +119,6 @@ pub struct Indenter {
     pub friction: f64,
     /// Hold time at the bottom before sliding (s).
     pub dwell: f64,
-    /// The particles' point the sphere pushes: `"box"` (the box face, C1; `depth` counted
-    /// from the box tops, `Specimen::surface_z`) or `"material"` (half a particle size from
-    /// the centre, C1′; `depth` counted from the material's surface, the top particles'
-    /// centres plus half their spacing).
-    pub contact_surface: Surface,
 }
 
 impl Default for Indenter {
@@ -141,7 +135,6 @@ impl Default for Indenter {
             damping: 0.1,
             friction: 0.0,
             dwell: 0.0,
-            contact_surface: Surface::Box,
         }
     }
 }

@@ -26,10 +26,6 @@
 //! The plane z-wall (point p, unit normal n pointing into the body side): δ_i =
 //! h_i − (x_i − p)·n, force along n.
 //!
-//! With [`Surface::Material`] (C1′) the reach h_i is replaced by half the particle size,
-//! ℓ_i/2: the box union overhangs the particles' volumes by h_i − ℓ_i/2, and pushing the box
-//! face makes the tool that much larger (a sphere of radius R + h − ℓ/2).
-//!
 //! The point–sphere distance is answered by parry (`Ball::distance_to_local_point`); the
 //! broad phase is a per-particle box test |x_i − x_s|_∞ < R + h_i, parallel with rayon.
 
@@ -49,21 +45,6 @@ pub enum Motion {
     Path(Vec<(f64, [f64; 3])>),
     /// Position and velocity are set by the caller (e.g. from Python) between steps.
     Manual,
-}
-
-/// Which point of a particle a tool pushes: where its surface is taken to be.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Surface {
-    /// The box face: the surface point x_i + h_i n_i (C1). The tool's contact surface then
-    /// stands h_i − ℓ_i/2 off the particle's material (a quarter spacing at h = 0.75Δx), so
-    /// a sphere acts as one of radius R + h − ℓ/2: a first-order error in the spacing.
-    #[default]
-    Box,
-    /// The material surface: the point x_i + (ℓ_i/2) n_i, ℓ_i = (m_i/ρ0)^{1/3} (C1′), so the
-    /// sphere has its own radius against the particles' volumes. Depths are then counted
-    /// from the material's surface, not from the box tops.
-    Material,
 }
 
 /// A rigid tool.
@@ -89,9 +70,6 @@ pub struct Sphere {
     pub damping: f64,
     /// Coulomb friction coefficient μ.
     pub friction: f64,
-    /// The particles' point the sphere pushes (default: the box face).
-    #[serde(default)]
-    pub surface: Surface,
 }
 
 /// A rigid plane: the body lies on the side the normal points to.
@@ -105,9 +83,6 @@ pub struct Plane {
     pub stiffness: f64,
     pub damping: f64,
     pub friction: f64,
-    /// The particles' point the plane pushes (default: the box face).
-    #[serde(default)]
-    pub surface: Surface,
 }
 
 /// Regularisation speed of the friction law (m/s).
@@ -311,13 +286,9 @@ pub fn tool_forces(
                         // the particle's surface point on the line of centres, h_i from
                         // its centre (C1): parry's signed distance from the centre to the
                         // sphere, minus h_i
-                        let reach = match s.surface {
-                            Surface::Box => h[i],
-                            Surface::Material => 0.5 * ell(),
-                        };
                         let ball = Ball::new(s.radius);
                         let local = parry3d_f64::math::Vector::new(d[0], d[1], d[2]);
-                        let delta = reach - ball.distance_to_local_point(local, false);
+                        let delta = h[i] - ball.distance_to_local_point(local, false);
                         let r = dot(d, d).sqrt();
                         if delta <= 0.0 || r == 0.0 {
                             return [0.0; 3];
@@ -336,11 +307,7 @@ pub fn tool_forces(
                     }
                     Tool::Plane(p) => {
                         let gap = dot(sub(x[i], p.point), p.normal);
-                        let reach = match p.surface {
-                            Surface::Box => h[i],
-                            Surface::Material => 0.5 * ell(),
-                        };
-                        let delta = reach - gap;
+                        let delta = h[i] - gap;
                         if delta <= 0.0 {
                             return [0.0; 3];
                         }

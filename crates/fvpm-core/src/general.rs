@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::case::CaseError;
-use crate::contact::{Motion, Plane, Sphere, Surface, Tool};
+use crate::contact::{Motion, Plane, Sphere, Tool};
 use crate::material::Material;
 use crate::scene::{
     box_lattice, cylinder_lattice, equal_area_clip, scratch_specimen, Axis, ScratchSpecimenParams,
@@ -209,10 +209,6 @@ pub struct ToolSpec {
     /// Coulomb friction coefficient (default 0).
     #[serde(default)]
     pub friction: f64,
-    /// The particles' point the tool pushes: "box" (default, the box face) or "material"
-    /// (half the particle size from its centre, C1′).
-    #[serde(default)]
-    pub surface: Surface,
 }
 
 fn one() -> f64 {
@@ -532,7 +528,6 @@ impl ToolSpec {
                 stiffness: self.stiffness,
                 damping: self.damping,
                 friction: self.friction,
-                surface: self.surface,
             }),
             (None, Some(p)) => Tool::Plane(Plane {
                 point: start(p.point),
@@ -542,7 +537,6 @@ impl ToolSpec {
                 stiffness: self.stiffness,
                 damping: self.damping,
                 friction: self.friction,
-                surface: self.surface,
             }),
             _ => return Err("give exactly one of [tool.sphere] and [tool.plane]".into()),
         };

@@ -287,17 +287,6 @@ impl Specimen {
         s
     }
 
-    /// z of the material's top surface (m): the largest x_z + Δx/2 over the particles (their
-    /// spacing), below [`surface_z`](Self::surface_z) by the boxes' overhang h − Δx/2. For
-    /// the scratch specimen it is the nominal surface z = 0.
-    pub fn material_surface_z(&self) -> f64 {
-        self.x
-            .iter()
-            .zip(&self.spacing)
-            .map(|(q, &d)| q[2] + 0.5 * d)
-            .fold(f64::NEG_INFINITY, f64::max)
-    }
-
     /// Indices of the top-layer particles: those whose box top x_z + h is within a relative
     /// 1e-12 of [`surface_z`](Self::surface_z) (round-off of x_z = surface_z − h).
     pub fn top_layer(&self) -> Vec<usize> {

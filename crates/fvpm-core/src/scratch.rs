@@ -8,7 +8,7 @@
 use serde::Serialize;
 
 use crate::case::Case;
-use crate::contact::{Motion, Sphere, Surface, Tool};
+use crate::contact::{Motion, Sphere, Tool};
 use crate::scene::{scratch_specimen, SceneError, Specimen, SpecimenStats};
 use crate::solver::{Kind, Setup, Simulation, SolverError, SymmetryPlane};
 
@@ -67,13 +67,8 @@ impl ScratchRun {
         let n = spec.len();
         let ind = &case.indenter;
         let r = ind.radius;
-        // the surface the depth is counted from: the box tops (C1) or the material (C1′)
-        let z_ref = match ind.contact_surface {
-            Surface::Box => spec.surface_z,
-            Surface::Material => spec.material_surface_z(),
-        };
-        let z0 = z_ref + ind.initial_gap + r;
-        let zb = z_ref - ind.depth + r;
+        let z0 = spec.surface_z + ind.initial_gap + r;
+        let zb = spec.surface_z - ind.depth + r;
         let t1 = ind.descent_time();
         let t2 = t1 + ind.dwell;
         let t3 = ind.end_time();
@@ -91,7 +86,6 @@ impl ScratchRun {
             stiffness: ind.stiffness,
             damping: ind.damping,
             friction: ind.friction,
-            surface: ind.contact_surface,
         };
         let setup = Setup {
             x: spec.x.clone(),
