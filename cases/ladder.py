@@ -134,18 +134,18 @@ def pareto(points: list[tuple[float, float]]) -> list[bool]:
     return flags
 
 
-def order(hs: list[float], qs: list[float]) -> str:
+def order_and_limit(hs: list[float], qs: list[float]) -> tuple[float | None, float | None, str]:
     """Observed order p of the three finest runs (h1 < h2 < h3) for unequal refinement
     ratios: d2/d1 = (h3^p - h2^p)/(h2^p - h1^p) with d1 = q2 - q1, d2 = q3 - q2, solved by
     bisection (the right side rises from ln(h3/h2)/ln(h2/h1) at p -> 0), and the Richardson
     estimate q1 - d1/((h2/h1)^p - 1) of the converged value; when the differences do not
-    shrink fast enough for any p > 0 (or change sign), say so."""
+    shrink fast enough for any p > 0 (or change sign), say so (p and the limit are then None)."""
     if len(qs) < 3:
-        return "needs three runs"
+        return None, None, "needs three runs"
     (h1, q1), (h2, q2), (h3, q3) = sorted(zip(hs, qs))[:3]
     d1, d2 = q2 - q1, q3 - q2
     if d1 == 0 or d2 == 0:
-        return "differences vanish"
+        return None, None, "differences vanish"
     ratio = d2 / d1
     floor = math.log(h3 / h2) / math.log(h2 / h1)
 
@@ -153,8 +153,8 @@ def order(hs: list[float], qs: list[float]) -> str:
         return (h3 ** p - h2 ** p) / (h2 ** p - h1 ** p)
 
     if (d1 > 0) != (d2 > 0) or ratio <= floor or ratio >= rhs(10.0):
-        return (f"not in the asymptotic range (finest differences {d1:+.3g}, then {d2:+.3g}: "
-                f"their ratio {ratio:.3g} matches no order in (0, 10])")
+        return None, None, (f"not in the asymptotic range (finest differences {d1:+.3g}, then {d2:+.3g}: "
+                            f"their ratio {ratio:.3g} matches no order in (0, 10])")
     lo, hi = 1e-9, 10.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
@@ -164,7 +164,12 @@ def order(hs: list[float], qs: list[float]) -> str:
             hi = mid
     p = 0.5 * (lo + hi)
     limit = q1 - d1 / ((h2 / h1) ** p - 1.0)
-    return f"{p:.2f} (Richardson estimate of the converged value {limit:.4g})"
+    return p, limit, f"{p:.2f} (Richardson estimate of the converged value {limit:.4g})"
+
+
+def order(hs: list[float], qs: list[float]) -> str:
+    """The text of [`order_and_limit`]."""
+    return order_and_limit(hs, qs)[2]
 
 
 def first_order_fit(hs: list[float], qs: list[float], n: int) -> str:
@@ -207,7 +212,8 @@ def main() -> int:
             rows.append(dict(label=label, h=dx, s=s, value=ratio, error=abs(ratio - 1.0),
                              result=f"F/F_Hertz {ratio:.3f} (a/dx {math.sqrt(R * s['depth_m']) / dx:.1f})"))
         studies["hertz"] = rows
-    refs: dict[str, dict] = {}
+    refs: dict[str, tuple] = {}
+    ref_kind: dict[str, str] = {}
     for name, depth in [("scratch20", 20.0), ("scratch60", 60.0)]:
         if name not in args.only and not (name == "scratch60" and "options" in args.only):
             continue
@@ -216,12 +222,19 @@ def main() -> int:
             out = args.out / name / label.replace("/", "_")
             s = run(fvpm, out, sets, args.force)
             rows.append(dict(label=label, h=dx, s=s))
-        ref = min(rows, key=lambda r: r["h"])["s"]
+        for r in rows:
+            r["value"] = (r["s"]["normal_load_mean_N"], r["s"]["tangential_force_mean_N"])
+        # the reference: the Richardson estimates where both observed orders exist, else the
+        # finest run
+        hs = [r["h"] for r in rows]
+        limits = [order_and_limit(hs, [r["value"][q] for r in rows])[1] for q in (0, 1)]
+        finest = min(rows, key=lambda r: r["h"])
+        ref = tuple(limits) if None not in limits else finest["value"]
+        ref_kind[name] = "the Richardson estimates" if None not in limits else f"the finest run ({finest['label']})"
         refs[name] = ref
         for r in rows:
-            L, F = r["s"]["normal_load_mean_N"], r["s"]["tangential_force_mean_N"]
-            r["value"] = (L, F)
-            r["error"] = max(abs(L / ref["normal_load_mean_N"] - 1), abs(F / ref["tangential_force_mean_N"] - 1))
+            L, F = r["value"]
+            r["error"] = max(abs(L / ref[0] - 1), abs(F / ref[1] - 1))
             r["result"] = f"L {L:.2f} N, F {F:.2f} N"
         if name in args.only:
             studies[name] = rows
@@ -232,7 +245,7 @@ def main() -> int:
             out = args.out / "options" / label.replace(" ", "_").replace(",", "").replace("(", "").replace(")", "")
             s = run(fvpm, out, sets, args.force)
             L, F = s["normal_load_mean_N"], s["tangential_force_mean_N"]
-            err = max(abs(L / ref["normal_load_mean_N"] - 1), abs(F / ref["tangential_force_mean_N"] - 1))
+            err = max(abs(L / ref[0] - 1), abs(F / ref[1] - 1))
             rows.append(dict(label=label, h=dx, s=s, value=(L, F), error=err,
                              result=f"L {L:.2f} N, F {F:.2f} N"))
         studies["options"] = rows
@@ -240,12 +253,18 @@ def main() -> int:
     lines = ["# Speed against accuracy", "",
              "Generated by `python3 cases/ladder.py"
              + (" --finest" if args.finest else " --fine" if args.fine else "") + "` "
-             "(2-core machine; wall times compare within one invocation only). Scratch errors are "
-             "against the finest run of the same depth (Leroch et al.'s experiment is not "
-             "available); Hertz against the analytic force.", ""]
+             "(2-core machine; wall times compare within one invocation only). A scratch run's "
+             "error is the larger of its L and F errors against the Richardson estimates of its "
+             "depth where the three finest runs give an observed order for both, else against the "
+             "finest run (Leroch et al.'s experiment is not available); the options study uses "
+             "the 60 um reference. Hertz against the analytic force.", ""]
     for name, rows in studies.items():
         flags = pareto([(r["s"]["wall_seconds"], r["error"]) for r in rows])
-        lines += [f"## {name}", "",
+        lines += [f"## {name}", ""]
+        if name in ref_kind or name == "options":
+            lines += [f"Error against {ref_kind.get(name, ref_kind.get('scratch60', ''))}"
+                      + (" of the 60 um ladder" if name == "options" else "") + ".", ""]
+        lines += [
                   "| run | particles | steps | wall (s) | particle-steps/s | result | error | Pareto |",
                   "|---|---:|---:|---:|---:|---|---:|:---:|"]
         for r, p in zip(rows, flags):
@@ -256,10 +275,17 @@ def main() -> int:
         if name.startswith("scratch"):
             hs = [r["h"] for r in rows]
             nfit = 4 if len(rows) >= 6 else 3
+            limits = []
             for k, q in [("L", 0), ("F", 1)]:
                 qs = [r["value"][q] for r in rows]
-                lines.append(f"\nObserved order of {k} (three finest runs): " + order(hs, qs))
+                _, limit, text = order_and_limit(hs, qs)
+                limits.append(limit)
+                lines.append(f"\nObserved order of {k} (three finest runs): " + text)
                 lines.append(f"\nFirst-order fit of {k}: " + first_order_fit(hs, qs, nfit))
+            if all(lim is not None for lim in limits):
+                lines.append("\nEach run against the Richardson estimates (L, F): " + ", ".join(
+                    f"{r['label']} {100 * (r['value'][0] / limits[0] - 1):+.1f} % / "
+                    f"{100 * (r['value'][1] / limits[1] - 1):+.1f} %" for r in rows))
         if name == "hertz":
             lines.append("\nObserved order of F (three finest runs): "
                          + order([r["h"] for r in rows], [r["value"] for r in rows]))

@@ -290,7 +290,8 @@ fn main() {
     let pr: Vec<_> = idx.iter().map(|&i| p.pressure[i]).collect();
     let l: Vec<_> = idx.iter().map(|&i| after.velocity_gradient[i]).collect();
     let dt = base.dt;
-    let t_off = 0.0;
+    // the solver's temperature without heating: T_room, where T* = 0 and no powf is taken
+    let t_off = base.materials[0].strength.t_room;
     let mut kernels: Vec<(&str, Material, f64, bool)> = Vec::new();
     let mut off = base.materials[0];
     off.strength.c = 0.0;
@@ -301,7 +302,7 @@ fn main() {
     dmg.damage = Material::copper_seed().damage;
     let mut all = rate;
     all.damage = dmg.damage;
-    kernels.push(("all off (T = 0 K as in the solver)", off, t_off, false));
+    kernels.push(("all off (T = T_room as in the solver)", off, t_off, false));
     kernels.push((
         "all off, triaxiality formed anyway (the solver before)",
         off,
