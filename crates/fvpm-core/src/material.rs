@@ -630,7 +630,7 @@ pub fn radial_return(
             // bracket's upper end the steps approach the root from above without leaving the
             // bracket; in Δε itself g is convex with a slope −C σ_y/Δε that blows up at
             // small Δε, and Newton from the same start overshot below 0 and fell back to
-            // bisection (6–20 evaluations per return instead of 3–5).
+            // bisection (6–20 evaluations per return; 4–7 on ln Δε, the unit test below).
             let step = g / (x * dg);
             let newton = if step.is_finite() {
                 x * (-step).exp()
