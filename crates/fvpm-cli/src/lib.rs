@@ -480,8 +480,9 @@ impl Outputs<ScratchRun> for RunOutputs {
         failure: Option<String>,
     ) -> std::io::Result<String> {
         let summary = RunOutputs::finish(self, run, wall, failure)?;
+        let heated = run.sim.materials.iter().any(|m| m.heating.is_some());
         Ok(format!(
-            "L = {:.3} ± {:.3} N, F = {:.3} ± {:.3} N, groove depth {:.2} µm, width {:.1} µm, pile-up {:.2} µm, {} deleted",
+            "L = {:.3} ± {:.3} N, F = {:.3} ± {:.3} N, groove depth {:.2} µm, width {:.1} µm, pile-up {:.2} µm, {} deleted{}",
             summary.normal_load_mean_N,
             summary.normal_load_std_N,
             summary.tangential_force_mean_N,
@@ -489,7 +490,12 @@ impl Outputs<ScratchRun> for RunOutputs {
             summary.groove_depth_m * 1e6,
             summary.groove_width_m * 1e6,
             summary.pileup_height_m * 1e6,
-            summary.deleted_particles
+            summary.deleted_particles,
+            if heated {
+                format!(", highest temperature {:.0} K", summary.max_temperature_K)
+            } else {
+                String::new()
+            }
         ))
     }
 }
