@@ -17,8 +17,8 @@ Studies (each a list of runs):
              |F/F_ref - 1| against the finest run of the ladder
 * scratch60  the same at h_s = 60 um (and D/30 with --finest: ~35 min on 2 cores)
 * options    h_s = 60 um at D/10 (half model unless stated): geometry interval 1/4/8,
-             CFL 0.5/0.8/1.0, hull growth 1.35, full model; error against the finest
-             scratch60 run
+             CFL 0.5/0.8/1.0, hull growth 1.35, full model; error = deviation from the
+             default setting at the same resolution
 
 Besides the observed order of the three finest runs, each scratch ladder gets a first-order
 fit q = q_inf + c*dx by least squares over its finest runs (three, or four with --finest),
@@ -239,15 +239,19 @@ def main() -> int:
         if name in args.only:
             studies[name] = rows
     if "options" in args.only:
-        ref = refs["scratch60"]
         rows = []
         for label, dx, sets in option_runs():
             out = args.out / "options" / label.replace(" ", "_").replace(",", "").replace("(", "").replace(")", "")
             s = run(fvpm, out, sets, args.force)
             L, F = s["normal_load_mean_N"], s["tangential_force_mean_N"]
-            err = max(abs(L / ref[0] - 1), abs(F / ref[1] - 1))
-            rows.append(dict(label=label, h=dx, s=s, value=(L, F), error=err,
-                             result=f"L {L:.2f} N, F {F:.2f} N"))
+            rows.append(dict(label=label, h=dx, s=s, value=(L, F), result=f"L {L:.2f} N, F {F:.2f} N"))
+        # an option's error is what it changes at the same resolution: its deviation from the
+        # default setting (against a distant converged value, an option that happens to lower
+        # the loads would look more accurate)
+        ref = next(r["value"] for r in rows if "(default)" in r["label"])
+        for r in rows:
+            L, F = r["value"]
+            r["error"] = max(abs(L / ref[0] - 1), abs(F / ref[1] - 1))
         studies["options"] = rows
 
     lines = ["# Speed against accuracy", "",
@@ -256,14 +260,16 @@ def main() -> int:
              "(2-core machine; wall times compare within one invocation only). A scratch run's "
              "error is the larger of its L and F errors against the Richardson estimates of its "
              "depth where the three finest runs give an observed order for both, else against the "
-             "finest run (Leroch et al.'s experiment is not available); the options study uses "
-             "the 60 um reference. Hertz against the analytic force.", ""]
+             "finest run (Leroch et al.'s experiment is not available); an option's error is its "
+             "deviation from the default setting. Hertz against the analytic force.", ""]
     for name, rows in studies.items():
         flags = pareto([(r["s"]["wall_seconds"], r["error"]) for r in rows])
         lines += [f"## {name}", ""]
-        if name in ref_kind or name == "options":
-            lines += [f"Error against {ref_kind.get(name, ref_kind.get('scratch60', ''))}"
-                      + (" of the 60 um ladder" if name == "options" else "") + ".", ""]
+        if name in ref_kind:
+            lines += [f"Error against {ref_kind[name]}.", ""]
+        if name == "options":
+            lines += ["Error: the larger of the L and F deviations from the default setting at the same "
+                      "resolution (D/10, 60 um); the resolution error itself is the scratch60 study's.", ""]
         lines += [
                   "| run | particles | steps | wall (s) | particle-steps/s | result | error | Pareto |",
                   "|---|---:|---:|---:|---:|---|---:|:---:|"]
