@@ -125,6 +125,7 @@ fn pull(per_side: usize, material: Material, max_stretch: f64) -> Outcome {
             h_per_axis: true,
             ..SolverOptions::default()
         },
+        cell_volume: spec.cell_volume.clone(),
     };
     let mut sim = Simulation::new(setup).expect("setup");
     let m0: f64 = sim.particles.mass.iter().sum();

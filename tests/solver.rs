@@ -31,6 +31,7 @@ fn setup(x: Vec<[f64; 3]>, dx: f64, material: Material) -> Setup {
         kind: vec![Kind::Free; n],
         materials: vec![material],
         x,
+        cell_volume: vec![dx * dx * dx; n],
         ..Default::default()
     }
 }
@@ -604,6 +605,7 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
         tools: Vec::new(),
         planes: vec![plane(0), plane(1), plane(2)],
         options: Default::default(),
+        cell_volume: spec.cell_volume.clone(),
     })
     .unwrap();
     let mut on_wall = 0;

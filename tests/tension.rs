@@ -112,6 +112,7 @@ fn pull(material_volume: bool) -> Pull {
     let zc = 0.5 * NZ as f64 * DX;
     let half = zc - 0.5 * DX; // grip centres at zc ± half
     let setup = Setup {
+        cell_volume: vec![DX * DX * DX; n],
         h: vec![0.75 * DX; n],
         v: x.iter()
             .map(|p| [0.0, 0.0, v0 * (p[2] - zc) / half])

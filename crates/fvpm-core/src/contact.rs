@@ -248,14 +248,21 @@ fn penalty(
 }
 
 /// Forces of all tools on the particles (written to `out`, N) and the force of the
-/// particles on each tool (returned, N). `modulus[m]` is the P-wave modulus ρ0c_p² and
-/// `rho0[m]` the reference density of material m.
+/// particles on each tool (returned, N). `h` are the box half-widths (for the broad phase).
+/// `offset(i, n)` is the offset o from particle i's centre to its contact point, given the
+/// unit normal n from the tool through the centre (−h_i n for the box face, C1; the
+/// centroid of its share of the material surface, C1′). `v(i, o)` is the velocity of the
+/// material at that point (v_i + L_i o with the balanced application C2, whose power it is,
+/// or v_i), for the damping and the friction. `moment[i]` receives Σ_tools F ⊗ o (N·m),
+/// for C2. `modulus[m]` is the P-wave modulus ρ0c_p² and `rho0[m]` the reference density of
+/// material m.
 #[allow(clippy::too_many_arguments)]
 pub fn tool_forces(
     tools: &[Tool],
     x: &[[f64; 3]],
-    v: &[[f64; 3]],
+    v: &(dyn Fn(usize, [f64; 3]) -> [f64; 3] + Sync),
     h: &[f64],
+    offset: &(dyn Fn(usize, [f64; 3]) -> [f64; 3] + Sync),
     mass: &[f64],
     active: &[bool],
     exposed: &[f64],
@@ -263,15 +270,18 @@ pub fn tool_forces(
     rho0: &[f64],
     material: &[u16],
     out: &mut [[f64; 3]],
+    moment: &mut [[[f64; 3]; 3]],
 ) -> Vec<[f64; 3]> {
     out.par_iter_mut().for_each(|f| *f = [0.0; 3]);
+    moment.par_iter_mut().for_each(|m| *m = [[0.0; 3]; 3]);
     let mut on_tools = Vec::with_capacity(tools.len());
     for tool in tools {
-        let per: Vec<[f64; 3]> = (0..x.len())
+        let per: Vec<([f64; 3], [f64; 3])> = (0..x.len())
             .into_par_iter()
             .map(|i| {
+                let none = ([0.0; 3], [0.0; 3]);
                 if !active[i] || exposed[i] <= 0.0 || mass[i] <= 0.0 {
-                    return [0.0; 3];
+                    return none;
                 }
                 let m_mod = modulus[material[i] as usize];
                 // particle size ℓ_i = (m_i/ρ0)^{1/3}, only for particles past the broad phase
@@ -279,57 +289,71 @@ pub fn tool_forces(
                 match tool {
                     Tool::Sphere(s) => {
                         let d = sub(x[i], s.centre);
-                        // broad phase
+                        // broad phase: the contact point lies within h_i of the centre
                         if d.iter().any(|c| c.abs() >= s.radius + h[i]) {
-                            return [0.0; 3];
+                            return none;
                         }
-                        // the particle's surface point on the line of centres, h_i from
-                        // its centre (C1): parry's signed distance from the centre to the
-                        // sphere, minus h_i
-                        let ball = Ball::new(s.radius);
-                        let local = parry3d_f64::math::Vector::new(d[0], d[1], d[2]);
-                        let delta = h[i] - ball.distance_to_local_point(local, false);
                         let r = dot(d, d).sqrt();
-                        if delta <= 0.0 || r == 0.0 {
-                            return [0.0; 3];
+                        if r == 0.0 {
+                            return none;
                         }
-                        let n = [d[0] / r, d[1] / r, d[2] / r];
+                        // the contact point x_i + o and its penetration into the sphere
+                        // (parry's signed distance), along the sphere's normal there
+                        let o = offset(i, [d[0] / r, d[1] / r, d[2] / r]);
+                        let q = [d[0] + o[0], d[1] + o[1], d[2] + o[2]];
+                        let ball = Ball::new(s.radius);
+                        let local = parry3d_f64::math::Vector::new(q[0], q[1], q[2]);
+                        let delta = -ball.distance_to_local_point(local, false);
+                        let rq = dot(q, q).sqrt();
+                        if delta <= 0.0 || rq == 0.0 {
+                            return none;
+                        }
+                        let n = [q[0] / rq, q[1] / rq, q[2] / rq];
                         let k = s.stiffness * m_mod * ell();
-                        penalty(
+                        let f = penalty(
                             delta,
                             n,
-                            sub(v[i], s.velocity),
+                            sub(v(i, o), s.velocity),
                             k,
                             mass[i],
                             s.damping,
                             s.friction,
-                        )
+                        );
+                        (f, o)
                     }
                     Tool::Plane(p) => {
                         let gap = dot(sub(x[i], p.point), p.normal);
-                        let delta = h[i] - gap;
+                        if gap >= h[i] {
+                            return none;
+                        }
+                        let o = offset(i, p.normal);
+                        let delta = -(gap + dot(o, p.normal));
                         if delta <= 0.0 {
-                            return [0.0; 3];
+                            return none;
                         }
                         let k = p.stiffness * m_mod * ell();
-                        penalty(
+                        let f = penalty(
                             delta,
                             p.normal,
-                            sub(v[i], p.velocity),
+                            sub(v(i, o), p.velocity),
                             k,
                             mass[i],
                             p.damping,
                             p.friction,
-                        )
+                        );
+                        (f, o)
                     }
                 }
             })
             .collect();
         let mut total = [0.0; 3];
-        for (o, f) in out.iter_mut().zip(&per) {
+        for ((o, m), (f, r)) in out.iter_mut().zip(moment.iter_mut()).zip(&per) {
             for a in 0..3 {
                 o[a] += f[a];
                 total[a] -= f[a];
+                for b in 0..3 {
+                    m[a][b] += f[a] * r[b];
+                }
             }
         }
         on_tools.push(total);

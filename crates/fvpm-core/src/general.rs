@@ -760,6 +760,7 @@ pub fn build(case: &GeneralCase, file: &str) -> Result<Scene, CaseError> {
             });
         }
         setup.h.extend_from_slice(&spec.h);
+        setup.cell_volume.extend_from_slice(&spec.cell_volume);
         setup
             .material
             .extend(std::iter::repeat_n(k as u16, spec.len()));

@@ -150,6 +150,13 @@ pub struct Specimen {
     /// Local spacing Δx of each particle (m); h_i = h_over_dx·Δx_i, except for the few
     /// particles raised by the coverage patch of the scratch specimen.
     pub spacing: Vec<f64>,
+    /// Volume of each particle's material cell (m³): the part of the body it stands for,
+    /// for the masses m_i = ρ0·cell_i (solver M1). For a lattice Δx³ (the cells tile the
+    /// body); for the scratch specimen the partition volume of the boxes cut at the top
+    /// surface z = 0, so that the boxes' overhang above the surface carries no mass. They
+    /// add up to the body's geometric volume (the lattice's cells; for the hull specimen
+    /// the union of the boxes below z = 0).
+    pub cell_volume: Vec<f64>,
     /// z of the discrete top surface (m): the largest x_z + h. The top faces of the
     /// top-layer boxes lie on it (to round-off) and no box reaches above it. For the scratch
     /// specimen it is h₀ − Δx₀/2 above the nominal surface z = 0; indentation depths are
@@ -992,6 +999,7 @@ impl Specimen {
             fixed: keep.iter().map(|&i| self.fixed[i]).collect(),
             hull: keep.iter().map(|&i| self.hull[i]).collect(),
             spacing: pick(&self.spacing),
+            cell_volume: pick(&self.cell_volume),
             surface_z: self.surface_z,
             symmetry_plane_y: Some(0.0),
             layout: self.layout.map(|l| ScratchLayout { half: true, ..l }),
@@ -1122,12 +1130,14 @@ fn build_scratch_specimen(p: &ScratchSpecimenParams) -> Result<Specimen, SceneEr
             .zip(&b.h)
             .map(|(q, &h)| q[2] + h)
             .fold(f64::NEG_INFINITY, f64::max);
+    let cell_volume = volumes_below(&b.x, &b.h, 0.0);
     Ok(Specimen {
         x: b.x,
         h: b.h,
         fixed,
         hull: b.hull,
         spacing: b.spacing,
+        cell_volume,
         surface_z,
         symmetry_plane_y: if p.half { Some(0.0) } else { None },
         layout: Some(ScratchLayout {
@@ -1142,6 +1152,19 @@ fn build_scratch_specimen(p: &ScratchSpecimenParams) -> Result<Specimen, SceneEr
             max_raise: patch.max_factor,
         }),
     })
+}
+
+/// The partition volumes ∫ψ_i of the boxes cut at the plane z = `top` (each box's top
+/// face lowered to min(x_z + h, top)): the material cells of a body whose free surface is
+/// that plane (M1).
+fn volumes_below(x: &[[f64; 3]], h: &[f64], top: f64) -> Vec<f64> {
+    let mut boxes = crate::cloud::Boxes::new(x, h);
+    for hi in boxes.hi.iter_mut() {
+        hi[2] = hi[2].min(top);
+    }
+    let active = vec![true; x.len()];
+    let nb = crate::neighbours::build(&boxes.lo, &boxes.hi, &active, 0.0);
+    crate::geometry::compute(&boxes, x, &active, &nb).volume
 }
 
 fn check_lattice_args(dx: f64, h_over_dx: f64) -> Result<(), SceneError> {
@@ -1173,6 +1196,7 @@ fn primitive(x: Vec<[f64; 3]>, h: f64, dx: f64) -> Result<Specimen, SceneError> 
         fixed: vec![false; n],
         hull: vec![0; n],
         spacing: vec![dx; n],
+        cell_volume: vec![dx * dx * dx; n],
         surface_z,
         symmetry_plane_y: None,
         layout: None,

@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::case::Case;
 use crate::contact::{Motion, Sphere, Tool};
 use crate::scene::{scratch_specimen, SceneError, Specimen, SpecimenStats};
-use crate::solver::{Kind, Setup, Simulation, SolverError, SymmetryPlane};
+use crate::solver::{ContactSurface, Kind, Setup, Simulation, SolverError, SymmetryPlane};
 
 /// One row of forces.csv.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -67,8 +67,14 @@ impl ScratchRun {
         let n = spec.len();
         let ind = &case.indenter;
         let r = ind.radius;
-        let z0 = spec.surface_z + ind.initial_gap + r;
-        let zb = spec.surface_z - ind.depth + r;
+        // depths are measured from the surface the indenter meets: the material's top
+        // z = 0 (C1′) or the boxes' top faces
+        let top = match case.solver.contact_surface {
+            ContactSurface::Material => 0.0,
+            ContactSurface::Box => spec.surface_z,
+        };
+        let z0 = top + ind.initial_gap + r;
+        let zb = top - ind.depth + r;
         let t1 = ind.descent_time();
         let t2 = t1 + ind.dwell;
         let t3 = ind.end_time();
@@ -113,13 +119,14 @@ impl ScratchRun {
                 })
                 .unwrap_or_default(),
             options: case.solver,
+            cell_volume: spec.cell_volume.clone(),
         };
         let sim = Simulation::new(setup)?;
         let finest = case.specimen.finest_spacing;
         let mut run = ScratchRun {
             case: case.clone(),
             stats: spec.stats(),
-            surface_z: spec.surface_z,
+            surface_z: top,
             finest_spacing: finest,
             sim,
             records: Vec::new(),

@@ -126,8 +126,36 @@ pub struct SolverOptions {
     /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
     /// With fixed box sizes V_i drifts from W_i under large strain (the boxes overhang free
     /// surfaces by a fixed h − Δx/2; holes open under stretch), and the books then drift
-    /// with the plastic work. Off by default.
+    /// with the plastic work. On by default: with the masses of the material cells
+    /// ([`Setup::cell_volume`]) it is the consistent closure of a body whose mass, volume
+    /// and surface are its physical ones (M1 in `docs/theory.md` §2).
     pub material_volume: bool,
+    /// Where a particle meets a tool: at its box face, h_i from its centre (`box`), or at
+    /// the surface of its material cell (`material`, the default; C1′ in `docs/theory.md`
+    /// §3): n·M_i n/Σ_j|β_ij·n| from its centre along the contact normal n, half the layer
+    /// spacing along n, which follows the strain. With the masses of the material cells the
+    /// material surface is where the body ends.
+    pub contact_surface: ContactSurface,
+    /// Apply each contact force at its contact point x_i + r_i through the particle's
+    /// velocity gradient (C2 in `docs/theory.md` §3): its power is F·(v_i + L_i r_i), which
+    /// makes a uniform stress under a uniform contact traction an exact equilibrium
+    /// (the surface layer's one-sided gradient correction otherwise leaves it at about half
+    /// the interior stress). On by default.
+    pub balanced_contact: bool,
+    /// Masses from the material cells the scene builder gives ([`Setup::cell_volume`], M1)
+    /// rather than from the partition volumes (m_i = ρ0V_i, which count the boxes' overhang
+    /// beyond free faces as mass). On by default; without cells it has no effect.
+    pub cell_mass: bool,
+}
+
+/// Where the contact surface of a particle lies ([`SolverOptions::contact_surface`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactSurface {
+    /// The box face: h_i from the centre.
+    Box,
+    /// The material cell's surface: n·M_i n/Σ_j|β_ij·n| from the centre along n.
+    Material,
 }
 
 impl Default for SolverOptions {
@@ -150,7 +178,10 @@ impl Default for SolverOptions {
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
             h_per_axis: false,
-            material_volume: false,
+            material_volume: true,
+            contact_surface: ContactSurface::Material,
+            balanced_contact: true,
+            cell_mass: true,
         }
     }
 }
@@ -432,6 +463,12 @@ pub struct Setup {
     /// each (or on the plane: it then shares its box with its image).
     pub planes: Vec<SymmetryPlane>,
     pub options: SolverOptions,
+    /// Volume of each particle's material cell (m³), for the masses m_i = ρ0·cell_i (M1 in
+    /// `docs/theory.md` §2): the part of the body the particle stands for, so that the
+    /// masses add up to ρ0 times the body's geometric volume. A particle on a symmetry plane
+    /// gives half its cell to its image (a quarter on two planes). Empty: m_i = ρ0V_i with
+    /// the partition volumes, which include the boxes' overhang at free faces.
+    pub cell_volume: Vec<f64>,
 }
 
 /// Energy books (J): every term since the start, so that
@@ -560,6 +597,12 @@ pub struct Simulation {
     correction: Vec<Mat3>,
     accel: Vec<[f64; 3]>,
     contact_force: Vec<[f64; 3]>,
+    /// Σ_tools F ⊗ r per particle (N·m): the contact forces' moments about the centres, for
+    /// their balanced application (C2).
+    contact_moment: Vec<Mat3>,
+    /// Per exposed particle and axis, the signed distance from its centre to its exposed
+    /// cell face along that axis (C1′), per step; zero where it is not exposed.
+    surface_offset: Vec<[f64; 3]>,
     boxes: Boxes,
     nb: Neighbours,
     geo: Geometry,
@@ -746,6 +789,23 @@ impl Simulation {
                 }
             }
         }
+        if !setup.cell_volume.is_empty() {
+            if setup.cell_volume.len() != n {
+                return Err(SolverError::BadSetup(format!(
+                    "cell_volume has {} entries for {n} particles",
+                    setup.cell_volume.len()
+                )));
+            }
+            if let Some(i) = (0..n).find(|&i| {
+                let c = setup.cell_volume[i];
+                !(c.is_finite() && c > 0.0)
+            }) {
+                return Err(SolverError::BadSetup(format!(
+                    "particle {i}: cell volume {} is not finite and > 0",
+                    setup.cell_volume[i]
+                )));
+            }
+        }
         for (i, v) in setup.v.iter().enumerate() {
             if v.iter().any(|c| !c.is_finite()) {
                 return Err(SolverError::BadSetup(format!(
@@ -828,6 +888,8 @@ impl Simulation {
             correction: vec![[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]; n],
             accel: vec![[0.0; 3]; n],
             contact_force: vec![[0.0; 3]; n],
+            contact_moment: vec![[[0.0; 3]; 3]; n],
+            surface_offset: vec![[0.0; 3]; n],
             boxes: Boxes::default(),
             nb: Neighbours::default(),
             geo: Geometry::default(),
@@ -876,8 +938,19 @@ impl Simulation {
         sim.on_plane.sort_unstable();
         sim.tool_forces = vec![[0.0; 3]; sim.tools.len()];
         sim.update_geometry(true);
-        for i in 0..n {
-            sim.particles.mass[i] = sim.particles.rho[i] * sim.geo.volume[i];
+        if setup.cell_volume.is_empty() || !sim.options.cell_mass {
+            for i in 0..n {
+                sim.particles.mass[i] = sim.particles.rho[i] * sim.geo.volume[i];
+            }
+        } else {
+            // M1: m_i = ρ0·cell_i, halved per symmetry plane the particle lies on
+            let mut share = vec![1.0; n];
+            for &(i, _) in &sim.on_plane {
+                share[i as usize] *= 0.5;
+            }
+            for i in 0..n {
+                sim.particles.mass[i] = sim.particles.rho[i] * setup.cell_volume[i] * share[i];
+            }
         }
         sim.had_neighbours = (0..n).map(|i| !sim.nb.row(i).is_empty()).collect();
         sim.compute_velocity_gradient();
@@ -1283,10 +1356,12 @@ impl Simulation {
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
+            .zip(self.surface_offset.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (l, corr))| {
+            .for_each(|(i, ((l, corr), off))| {
                 *l = [[0.0; 3]; 3];
                 *corr = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+                *off = [0.0; 3];
                 if !p.active[i] {
                     return;
                 }
@@ -1308,6 +1383,45 @@ impl Simulation {
                     }
                 }
                 let vol = geo.volume[i];
+                // C1′: the particle's exposed cell faces. Along each axis a on which it is
+                // exposed (B_i,a ≠ 0, its sign the side), the face lies d_a = M_aa/A_a from
+                // the centre, the stencil's moment along a over its flux area along a,
+                // A_a = Σ_j'|β_ij,a|: half the spacing of the layers along a, for a one-sided
+                // stencil (a surface layer) as for a two-sided one, whatever the strain.
+                // The ratio is used, not (W_i − M_aa)/|B_i,a|: with the tie-broken coincident
+                // faces of a lattice, the exposed area and the one-sided moment are both
+                // shared unevenly (±15 %) among a flat surface's particles, but together.
+                // Σ_j' leaves out pairs whose offset lies within 17° of the plane normal to
+                // a (side neighbours: their β_a comes from the tie-broken faces and has no
+                // moment along a).
+                let bi = geo.boundary[i];
+                let bn = dot(bi, bi).sqrt();
+                if bn > 0.0 {
+                    for a in 0..3 {
+                        if bi[a].abs() <= 1e-3 * bn {
+                            continue;
+                        }
+                        let mut area = 0.0;
+                        for e in nb.row(i) {
+                            let j = nb.index[e] as usize;
+                            if !ae[j] {
+                                continue;
+                            }
+                            let dx = [
+                                xe[j][0] - p.x[i][0],
+                                xe[j][1] - p.x[i][1],
+                                xe[j][2] - p.x[i][2],
+                            ];
+                            if dx[a] * dx[a] >= 0.09 * dot(dx, dx) {
+                                area += beta[e][a].abs();
+                            }
+                        }
+                        if area > 0.0 {
+                            let d = (m[a][a] / area).clamp(0.0, p.h[i]);
+                            off[a] = d.copysign(bi[a]);
+                        }
+                    }
+                }
                 let inv = if corrected {
                     invert3(&m)
                         .filter(|(_, rc)| *rc > MIN_RCOND)
@@ -1384,7 +1498,8 @@ impl Simulation {
 
     /// Internal + dissipative + contact forces (N) per particle, and the powers
     /// (dissipated, external work rate of prescribed-velocity particles).
-    fn forces(&mut self) -> (Vec<[f64; 3]>, f64, f64) {
+    fn forces(&mut self) -> (Vec<[f64; 3]>, f64, f64, f64) {
+        self.contact();
         let p = &self.particles;
         let nb = &self.nb;
         let geo = &self.geo;
@@ -1417,16 +1532,59 @@ impl Simulation {
             .collect();
         tau.extend(ghost_tau);
         let tau = &tau;
-        // per particle: (internal+diss force, dissipative force, power of moving planes)
-        let mut fint: Vec<([f64; 3], [f64; 3], f64)> = vec![([0.0; 3], [0.0; 3], 0.0); n];
+        // C2: a contact force F at the offset r from the centre does the work
+        // F·(v_i + L_i r) = F·v_i + P_i : G_i with P_i = (F ⊗ r) C_i/V_i (L_i = G_i C_iᵀ/V_i),
+        // which is the flux of S1 with −P_i added to τ_i: the pair force ½(τ^c_i + τ^c_j)·β_ij,
+        // τ^c = −P. Kept apart from τ for the books (it is the tools' work).
+        let tau_c: Option<Vec<Mat3>> = if opts.balanced_contact && !self.tools.is_empty() {
+            let moment = &self.contact_moment;
+            let mut tc: Vec<Mat3> = (0..n)
+                .into_par_iter()
+                .map(|i| {
+                    let q = &moment[i];
+                    if !p.active[i] || q.iter().flatten().all(|&v| v == 0.0) {
+                        return [[0.0; 3]; 3];
+                    }
+                    // the gradient's operator C_i/V_i: with S2′ the stored C_i carries W_i/V_i
+                    let vol = if opts.material_volume {
+                        p.mass[i] / p.rho[i]
+                    } else {
+                        geo.volume[i]
+                    };
+                    let c = &corr[i];
+                    std::array::from_fn(|a| {
+                        std::array::from_fn(|b| {
+                            -(q[a][0] * c[0][b] + q[a][1] * c[1][b] + q[a][2] * c[2][b]) / vol
+                        })
+                    })
+                })
+                .collect();
+            let ghost_tc: Vec<Mat3> = (n..xe.len())
+                .into_par_iter()
+                .map(|j| gh.reflect(j, n, &tc[gh.source(j, n)]))
+                .collect();
+            tc.extend(ghost_tc);
+            Some(tc)
+        } else {
+            None
+        };
+        let tau_c = tau_c.as_deref();
+        let zero_mat = [[0.0; 3]; 3];
+        let is_zero = |m: &Mat3| m.iter().flatten().all(|&v| v == 0.0);
+        // per particle: (internal+diss+balanced-contact force, dissipative force, power of
+        // moving planes, balanced-contact force)
+        type PerParticle = ([f64; 3], [f64; 3], f64, [f64; 3]);
+        let mut fint: Vec<PerParticle> = vec![([0.0; 3], [0.0; 3], 0.0, [0.0; 3]); n];
         fint.par_iter_mut().enumerate().for_each(|(i, out)| {
             if !p.active[i] {
                 return;
             }
             let ti = &tau[i];
+            let tci = tau_c.map_or(&zero_mat, |t| &t[i]);
             let ci = &consts[p.material[i] as usize];
             let mut f = [0.0; 3];
             let mut fd = [0.0; 3];
+            let mut fc = [0.0; 3];
             let mut plane_power = 0.0;
             for e in nb.row(i) {
                 let j = nb.index[e] as usize;
@@ -1443,6 +1601,18 @@ impl Simulation {
                 let tbar: Mat3 =
                     std::array::from_fn(|a| std::array::from_fn(|c| 0.5 * (ti[a][c] + tj[a][c])));
                 let t = mat_vec(&tbar, b);
+                if let Some(tc) = tau_c {
+                    let tcj = &tc[j];
+                    if !(is_zero(tci) && is_zero(tcj)) {
+                        let cbar: Mat3 = std::array::from_fn(|a| {
+                            std::array::from_fn(|c| 0.5 * (tci[a][c] + tcj[a][c]))
+                        });
+                        let tcb = mat_vec(&cbar, b);
+                        for a in 0..3 {
+                            fc[a] += tcb[a];
+                        }
+                    }
+                }
                 // velocity jump at the interface (S5)
                 let mut dv = [
                     ve[j][0] - p.v[i][0],
@@ -1505,26 +1675,11 @@ impl Simulation {
                     }
                 }
             }
-            *out = (f, fd, plane_power);
+            for a in 0..3 {
+                f[a] += fc[a];
+            }
+            *out = (f, fd, plane_power, fc);
         });
-        // contact with the rigid tools
-        let tool_forces = contact::tool_forces(
-            &self.tools,
-            &p.x,
-            &p.v,
-            &p.h,
-            &p.mass,
-            &p.active,
-            &geo.exposed_area,
-            &consts
-                .iter()
-                .map(|c| c.rho0 * c.cp * c.cp)
-                .collect::<Vec<_>>(),
-            &consts.iter().map(|c| c.rho0).collect::<Vec<_>>(),
-            &p.material,
-            &mut self.contact_force,
-        );
-        self.tool_forces = tool_forces;
         let cf = &self.contact_force;
         let diss = det_sum(n, |i| dot(fint[i].1, p.v[i]));
         let plane_power = det_sum(n, |i| fint[i].2);
@@ -1551,7 +1706,73 @@ impl Simulation {
                 ]
             })
             .collect();
-        (total, diss, presc + plane_power)
+        // the tools' power on the particles: F·v_i, plus the balanced part (C2)
+        let contact_power = det_sum(n, |i| {
+            if p.active[i] {
+                dot(cf[i], p.v[i]) + dot(fint[i].3, p.v[i])
+            } else {
+                0.0
+            }
+        });
+        (total, diss, presc + plane_power, contact_power)
+    }
+
+    /// Contact forces of the tools on the particles (C1, C1′) and their moments about the
+    /// particle centres (for C2); the force of the particles on each tool.
+    fn contact(&mut self) {
+        let p = &self.particles;
+        let consts = &self.consts;
+        let surface = self.options.contact_surface;
+        let offsets = &self.surface_offset;
+        // the contact point's offset from the centre, given the unit normal n from the tool
+        // through the centre: h_i back along n (C1, the box face), or the centroid of the
+        // particle's share of the material surface (C1′)
+        let offset = |i: usize, n: [f64; 3]| match surface {
+            ContactSurface::Box => [-p.h[i] * n[0], -p.h[i] * n[1], -p.h[i] * n[2]],
+            // the centre of the exposed cell face that faces the tool best (n points from
+            // the tool into the particle)
+            ContactSurface::Material => {
+                let o = offsets[i];
+                let best = (0..3)
+                    .filter(|&a| o[a] != 0.0)
+                    .max_by(|&a, &b| (-n[a] * o[a].signum()).total_cmp(&(-n[b] * o[b].signum())));
+                let mut r = [0.0; 3];
+                if let Some(a) = best {
+                    r[a] = o[a];
+                }
+                r
+            }
+        };
+        let balanced = self.options.balanced_contact;
+        let lgrad = &self.velocity_gradient;
+        // the contact point's velocity v_i + L_i r (C2: the velocity the force's power is
+        // taken with, so that the damping dissipates)
+        let point_velocity = |i: usize, r: [f64; 3]| {
+            if balanced {
+                let lr = mat_vec(&lgrad[i], r);
+                [p.v[i][0] + lr[0], p.v[i][1] + lr[1], p.v[i][2] + lr[2]]
+            } else {
+                p.v[i]
+            }
+        };
+        self.tool_forces = contact::tool_forces(
+            &self.tools,
+            &p.x,
+            &point_velocity,
+            &p.h,
+            &offset,
+            &p.mass,
+            &p.active,
+            &self.geo.exposed_area,
+            &consts
+                .iter()
+                .map(|c| c.rho0 * c.cp * c.cp)
+                .collect::<Vec<_>>(),
+            &consts.iter().map(|c| c.rho0).collect::<Vec<_>>(),
+            &p.material,
+            &mut self.contact_force,
+            &mut self.contact_moment,
+        );
     }
 
     fn set_accelerations(&mut self, f: &[[f64; 3]]) {
@@ -1868,14 +2089,7 @@ impl Simulation {
             self.update_geometry(true);
         }
         // forces at x^{n+1}, kick
-        let (f, diss_power, presc_power) = self.forces();
-        let contact_power = det_sum(self.particles.len(), |i| {
-            if self.particles.active[i] {
-                dot(self.contact_force[i], self.particles.v[i])
-            } else {
-                0.0
-            }
-        });
+        let (f, diss_power, presc_power, contact_power) = self.forces();
         let g = self.options.gravity;
         let gravity_power = det_sum(self.particles.len(), |i| {
             let p = &self.particles;

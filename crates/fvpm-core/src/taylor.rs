@@ -266,6 +266,17 @@ impl TaylorBar {
                 Vec::new()
             },
             options: p.options,
+            // M1: lattice cells; the roller wall layer's cell is half below the wall
+            cell_volume: (0..n)
+                .map(|i| {
+                    let c = dx * dx * dx;
+                    if on_face(&x[i]) && p.wall == Wall::Rollers {
+                        0.5 * c
+                    } else {
+                        c
+                    }
+                })
+                .collect(),
             x,
         };
         let sim = Simulation::new(setup)?;
