@@ -682,6 +682,8 @@ fn lattice(
     };
     let mut spec =
         cylinder_lattice(radius, c.length, dx, k, c.axis).map_err(scene_err("cylinder"))?;
+    // M1: the columns carry the mass of the cylinder πR²L, not of their staircase
+    spec.scale_cells_to(std::f64::consts::PI * c.radius * c.radius * c.length);
     for x in spec.x.iter_mut() {
         for (xa, ba) in x.iter_mut().zip(&c.base) {
             *xa += ba;

@@ -1154,6 +1154,23 @@ fn build_scratch_specimen(p: &ScratchSpecimenParams) -> Result<Specimen, SceneEr
     })
 }
 
+impl Specimen {
+    /// Scale the material cells so that they add up to `volume` (m³): a lattice body whose
+    /// staircase of cells only approximates its shape (a cylinder's columns against πR²)
+    /// then carries the mass of the shape (M1). Every cell is scaled alike, so the density
+    /// ρ = m/W and the wave speeds are unchanged; the forces act on the same volumes the
+    /// masses have (S2′).
+    pub fn scale_cells_to(&mut self, volume: f64) {
+        let sum: f64 = self.cell_volume.iter().sum();
+        if sum > 0.0 && volume.is_finite() && volume > 0.0 {
+            let f = volume / sum;
+            for c in self.cell_volume.iter_mut() {
+                *c *= f;
+            }
+        }
+    }
+}
+
 /// The partition volumes ∫ψ_i of the boxes cut at the plane z = `top` (each box's top
 /// face lowered to min(x_z + h, top)): the material cells of a body whose free surface is
 /// that plane (M1).

@@ -600,8 +600,8 @@ pub struct Simulation {
     /// Σ_tools F ⊗ r per particle (N·m): the contact forces' moments about the centres, for
     /// their balanced application (C2).
     contact_moment: Vec<Mat3>,
-    /// Per exposed particle and axis, the signed distance from its centre to its exposed
-    /// cell face along that axis (C1′), per step; zero where it is not exposed.
+    /// Per exposed particle, the half-extents d_a of its material cell along the axes (C1′),
+    /// per step; zero for particles without exposed area.
     surface_offset: Vec<[f64; 3]>,
     boxes: Boxes,
     nb: Neighbours,
@@ -1383,43 +1383,45 @@ impl Simulation {
                     }
                 }
                 let vol = geo.volume[i];
-                // C1′: the particle's exposed cell faces. Along each axis a on which it is
-                // exposed (B_i,a ≠ 0, its sign the side), the face lies d_a = M_aa/A_a from
-                // the centre, the stencil's moment along a over its flux area along a,
-                // A_a = Σ_j'|β_ij,a|: half the spacing of the layers along a, for a one-sided
-                // stencil (a surface layer) as for a two-sided one, whatever the strain.
-                // The ratio is used, not (W_i − M_aa)/|B_i,a|: with the tie-broken coincident
-                // faces of a lattice, the exposed area and the one-sided moment are both
-                // shared unevenly (±15 %) among a flat surface's particles, but together.
-                // Σ_j' leaves out pairs whose offset lies within 17° of the plane normal to
-                // a (side neighbours: their β_a comes from the tie-broken faces and has no
-                // moment along a).
-                let bi = geo.boundary[i];
-                let bn = dot(bi, bi).sqrt();
-                if bn > 0.0 {
-                    for a in 0..3 {
-                        if bi[a].abs() <= 1e-3 * bn {
+                // C1′: the half-extents of the particle's material cell along the axes,
+                // d_a = M_aa/A_a: the stencil's moment along a over its flux area along a,
+                // A_a = Σ_j w_ja|β_ij,a|, which is half the spacing of the layers along a
+                // for a one-sided stencil (a surface layer) as for a two-sided one, whatever
+                // the strain (a layer compressed to λΔx gives λΔx/2). The ratio is used, not
+                // (W_i − M_aa)/|B_i,a|: with the tie-broken coincident faces of a lattice,
+                // the exposed area and the one-sided moment are both shared unevenly
+                // (±15 %) among a flat surface's particles, but together. The weight w_ja =
+                // min(1, c/0.09), c = (x_j − x_i)_a²/|x_j − x_i|², fades out the pairs whose
+                // offset lies within 17° of the plane normal to a (side neighbours: their
+                // β_a comes from the tie-broken faces and has no moment along a), smoothly,
+                // so that d_a does not jump when a pair tilts.
+                if geo.exposed_area[i] > 0.0 {
+                    let mut area = [0.0; 3];
+                    for e in nb.row(i) {
+                        let j = nb.index[e] as usize;
+                        if !ae[j] {
                             continue;
                         }
-                        let mut area = 0.0;
-                        for e in nb.row(i) {
-                            let j = nb.index[e] as usize;
-                            if !ae[j] {
-                                continue;
-                            }
-                            let dx = [
-                                xe[j][0] - p.x[i][0],
-                                xe[j][1] - p.x[i][1],
-                                xe[j][2] - p.x[i][2],
-                            ];
-                            if dx[a] * dx[a] >= 0.09 * dot(dx, dx) {
-                                area += beta[e][a].abs();
-                            }
+                        let dx = [
+                            xe[j][0] - p.x[i][0],
+                            xe[j][1] - p.x[i][1],
+                            xe[j][2] - p.x[i][2],
+                        ];
+                        let d2 = dot(dx, dx);
+                        if d2 == 0.0 {
+                            continue;
                         }
-                        if area > 0.0 {
-                            let d = (m[a][a] / area).clamp(0.0, p.h[i]);
-                            off[a] = d.copysign(bi[a]);
+                        for a in 0..3 {
+                            let w = (dx[a] * dx[a] / (0.09 * d2)).min(1.0);
+                            area[a] += w * beta[e][a].abs();
                         }
+                    }
+                    for a in 0..3 {
+                        off[a] = if area[a] > 0.0 {
+                            (m[a][a] / area[a]).clamp(0.0, p.h[i])
+                        } else {
+                            p.h[i]
+                        };
                     }
                 }
                 let inv = if corrected {
@@ -1727,21 +1729,16 @@ impl Simulation {
         // the contact point's offset from the centre, given the unit normal n from the tool
         // through the centre: h_i back along n (C1, the box face), or the centroid of the
         // particle's share of the material surface (C1′)
-        let offset = |i: usize, n: [f64; 3]| match surface {
-            ContactSurface::Box => [-p.h[i] * n[0], -p.h[i] * n[1], -p.h[i] * n[2]],
-            // the centre of the exposed cell face that faces the tool best (n points from
-            // the tool into the particle)
-            ContactSurface::Material => {
-                let o = offsets[i];
-                let best = (0..3)
-                    .filter(|&a| o[a] != 0.0)
-                    .max_by(|&a, &b| (-n[a] * o[a].signum()).total_cmp(&(-n[b] * o[b].signum())));
-                let mut r = [0.0; 3];
-                if let Some(a) = best {
-                    r[a] = o[a];
+        let offset = |i: usize, n: [f64; 3]| {
+            let d = match surface {
+                ContactSurface::Box => p.h[i],
+                // the support of the cell's ellipsoid of half-extents d_a along n
+                ContactSurface::Material => {
+                    let e = offsets[i];
+                    ((e[0] * n[0]).powi(2) + (e[1] * n[1]).powi(2) + (e[2] * n[2]).powi(2)).sqrt()
                 }
-                r
-            }
+            };
+            [-d * n[0], -d * n[1], -d * n[2]]
         };
         let balanced = self.options.balanced_contact;
         let lgrad = &self.velocity_gradient;

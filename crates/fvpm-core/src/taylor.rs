@@ -266,10 +266,11 @@ impl TaylorBar {
                 Vec::new()
             },
             options: p.options,
-            // M1: lattice cells; the roller wall layer's cell is half below the wall
+            // M1: lattice cells, scaled so that the columns carry πR0² (the staircase's area
+            // error); the roller wall layer's cell is half below the wall
             cell_volume: (0..n)
                 .map(|i| {
-                    let c = dx * dx * dx;
+                    let c = dx * dx * dx / (1.0 + area_error);
                     if on_face(&x[i]) && p.wall == Wall::Rollers {
                         0.5 * c
                     } else {
