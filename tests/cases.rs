@@ -490,7 +490,15 @@ fn taylor_case_builds_the_taylor_bar_of_the_test() {
         assert_eq!(a.v[i], b.v[i], "v[{i}]");
         assert_eq!(a.kind[i], b.kind[i], "kind[{i}]");
         assert!((a.h[i] / b.h[i] - 1.0).abs() < 1e-12, "h[{i}]");
-        assert!((a.mass[i] / b.mass[i] - 1.0).abs() < 1e-12, "mass[{i}]");
+        // the case's cylinder spans [−Δx/2, L0] and gives every layer a whole cell; the
+        // bar gives the layer on the wall half of one (the half below the wall is not the
+        // bar's, M1): that layer is held along z, its doubled mass moves along x and y
+        let wall = b.x[i][2].abs() < 1e-9;
+        let ratio = if wall { 2.0 } else { 1.0 };
+        assert!(
+            (a.mass[i] / b.mass[i] / ratio - 1.0).abs() < 1e-12,
+            "mass[{i}]"
+        );
     }
     assert_eq!(run.sim.groups, bar.sim.groups);
     assert_eq!(run.sim.materials, bar.sim.materials);

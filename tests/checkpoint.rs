@@ -346,8 +346,9 @@ fn strip_field(text: &str, name: &str) -> String {
 fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // a guard for the solver's future fields: the restored Simulation prints (Debug, which
     // writes floats exactly) as the one captured, except for scratch the solver rebuilds
-    // before use (the boxes, recomputed at every geometry update, and the geometry's
-    // own-face scratch). A field added to Simulation but not carried by solver::state
+    // before use (the boxes, recomputed at every geometry update, the geometry's own-face
+    // scratch, and the contact's moments and cell half-extents, recomputed at every step
+    // before the forces). A field added to Simulation but not carried by solver::state
     // fails here.
     for half in [false, true] {
         restored_equals_captured(half);
@@ -360,7 +361,13 @@ fn restored_equals_captured(half: bool) {
     steps(&mut first, 37);
     let mut second = ScratchRun::new(&case).unwrap();
     second.sim.restore_state(first.sim.capture_state()).unwrap();
-    let show = |r: &ScratchRun| strip_field(&strip_field(&format!("{:?}", r.sim), "boxes"), "own");
+    let show = |r: &ScratchRun| {
+        let mut t = format!("{:?}", r.sim);
+        for f in ["boxes", "own", "contact_moment", "surface_offset"] {
+            t = strip_field(&t, f);
+        }
+        t
+    };
     let (a, b) = (show(&first), show(&second));
     if a != b {
         let k = a

@@ -521,7 +521,8 @@ fn indented_block(material: Material, steps: usize) -> Simulation {
         .map(|p| if p[2] < dx { Kind::Fixed } else { Kind::Free })
         .collect();
     let r = 3.0 * dx;
-    let top = 4.25 * dx;
+    // the material surface (C1′): half a cell above the top layer's centres at 3.5Δx
+    let top = 4.0 * dx;
     let mut s = setup(x, dx, material);
     s.kind = kind;
     s.tools = vec![Tool::Sphere(Sphere {
@@ -604,7 +605,15 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
         groups: Vec::new(),
         tools: Vec::new(),
         planes: vec![plane(0), plane(1), plane(2)],
-        options: Default::default(),
+        // the closure before M1 (partition masses and volumes), under which the first layer
+        // reaches its image in this impact; with the masses of the cells and the force on
+        // the material volume no particle comes within the capture distance in 40 µs, and
+        // the test needs a capture
+        options: fvpm_core::solver::SolverOptions {
+            material_volume: false,
+            cell_mass: false,
+            ..Default::default()
+        },
         cell_volume: spec.cell_volume.clone(),
     })
     .unwrap();
