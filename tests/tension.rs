@@ -84,7 +84,10 @@ struct Pull {
     eps_at_failure: f64,
 }
 
-fn pull(material_volume: bool) -> Pull {
+/// `physical`: the default closure (masses of the cells, forces on the material volume,
+/// M1); otherwise the partition closure of the first sessions (m_i = ρ0V_i, forces on V_i).
+fn pull(physical: bool) -> Pull {
+    let material_volume = physical;
     let v0 = 10.0; // m/s at each grip: engineering strain rate 2v0/L ≈ 1e4 1/s
     let mut x = Vec::new();
     for k in 0..NZ {
@@ -136,6 +139,9 @@ fn pull(material_volume: bool) -> Pull {
     assert!(setup.options.damage_deletion);
     let mut setup = setup;
     setup.options.material_volume = material_volume;
+    if !physical {
+        setup.cell_volume.clear();
+    }
     let mut sim = Simulation::new(setup).unwrap();
     let initial_mass: f64 = sim.particles.mass.iter().sum();
     let mut out = Pull {
@@ -226,7 +232,7 @@ fn pull(material_volume: bool) -> Pull {
     }
     out.sim = sim;
     println!(
-        "tension (material_volume = {material_volume}): t = {:.2} us, {} steps, outcome {:?}; {} deleted ({:.4e} kg, momentum {:?} kg m/s, energy {:.4e} J) at mean eps_p {:.3}; energy balance worst {:.3e}, change across the {} deletion steps {:.3e} J (background {:.3e} J per step) for {:.3e} J removed; before the neck: pairing {:.4} away from the neck ({:.4} with it), min gap {:.4} dx, max/min gap {:.4} ({} samples)",
+        "tension (physical closure = {physical}): t = {:.2} us, {} steps, outcome {:?}; {} deleted ({:.4e} kg, momentum {:?} kg m/s, energy {:.4e} J) at mean eps_p {:.3}; energy balance worst {:.3e}, change across the {} deletion steps {:.3e} J (background {:.3e} J per step) for {:.3e} J removed; before the neck: pairing {:.4} away from the neck ({:.4} with it), min gap {:.4} dx, max/min gap {:.4} ({} samples)",
         out.sim.time * 1e6,
         out.sim.step,
         out.outcome,
@@ -252,12 +258,12 @@ fn pull(material_volume: bool) -> Pull {
 /// The two runs, each made once and shared by the tests that read it.
 fn default_run() -> &'static Pull {
     static RUN: OnceLock<Pull> = OnceLock::new();
-    RUN.get_or_init(|| pull(false))
+    RUN.get_or_init(|| pull(true))
 }
 
-fn material_volume_run() -> &'static Pull {
+fn partition_run() -> &'static Pull {
     static RUN: OnceLock<Pull> = OnceLock::new();
-    RUN.get_or_init(|| pull(true))
+    RUN.get_or_init(|| pull(false))
 }
 
 /// The run ended by failure (particles deleted where the neck was, with their mass,
@@ -330,27 +336,26 @@ fn bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
 }
 
 #[test]
-fn bar_pulled_to_failure_does_not_clump_before_the_neck() {
-    check_no_clumping(default_run());
-}
-
-#[test]
 fn bar_pulled_to_failure_energy_books_balance_within_2_percent() {
     check_energy_books(default_run());
 }
 
 #[test]
-fn material_volume_bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
-    check_failure_books(material_volume_run());
+fn bar_pulled_to_failure_does_not_clump_before_the_neck() {
+    check_no_clumping(default_run());
 }
 
 #[test]
-fn material_volume_bar_pulled_to_failure_energy_books_balance_within_2_percent() {
-    check_energy_books(material_volume_run());
+fn partition_closure_bar_pulled_to_failure_deletes_particles_and_keeps_the_books() {
+    check_failure_books(partition_run());
 }
 
 #[test]
-#[ignore = "misses: with material_volume the odd-even pairing away from the seeded neck reaches 11.5 % of the mean gap (10 % asked; 9.1 % without the option); the neck forms earlier (first deletion at mean eps_p 0.16 instead of 0.19)"]
-fn material_volume_bar_pulled_to_failure_does_not_clump_before_the_neck() {
-    check_no_clumping(material_volume_run());
+fn partition_closure_bar_pulled_to_failure_does_not_clump_before_the_neck() {
+    check_no_clumping(partition_run());
+}
+
+#[test]
+fn partition_closure_bar_pulled_to_failure_energy_books_balance_within_2_percent() {
+    check_energy_books(partition_run());
 }
