@@ -5,9 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
-use fvpm_core::case::{self, AnyCase, CaseError, ParsedCase};
+use fvpm_core::case::{self, CaseError};
 use fvpm_core::general::GeneralCase;
-use fvpm_core::general_run::{GeneralError, GeneralRun};
+use fvpm_core::recipe::{self, ParsedCase};
+use fvpm_core::run::{Run as GeneralRun, RunError as GeneralError};
 use fvpm_core::solver::SolverError;
 use proptest::prelude::*;
 
@@ -18,15 +19,16 @@ fn validation_dir() -> PathBuf {
 fn load(name: &str, overrides: &[&str]) -> (GeneralCase, String) {
     let path = validation_dir().join(name);
     let sets: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    match case::load_any(&path, &sets).unwrap() {
-        AnyCase::General(l) => (l.case, l.file.display().to_string()),
-        AnyCase::Scratch(_) => panic!("{name} is not a general case"),
+    let l = recipe::load_any(&path, &sets).unwrap();
+    match l.case {
+        ParsedCase::General(c, _) => (c, l.file.display().to_string()),
+        ParsedCase::Scratch(..) => panic!("{name} is not a general case"),
     }
 }
 
 fn run_of(name: &str, overrides: &[&str]) -> GeneralRun {
     let (c, file) = load(name, overrides);
-    GeneralRun::new(&c, &file).unwrap()
+    GeneralRun::from_scene(&c, &file).unwrap()
 }
 
 #[test]
@@ -51,7 +53,7 @@ fn every_validation_case_parses_and_builds() {
     assert_eq!(names, expected);
     for name in &names {
         let (c, file) = load(name, &[]);
-        let built = GeneralRun::new(&c, &file);
+        let built = GeneralRun::from_scene(&c, &file);
         if name == "cfl_rejected.toml" {
             match built {
                 Err(GeneralError::Solver {
@@ -73,13 +75,13 @@ fn every_validation_case_parses_and_builds() {
 fn the_scratch_case_is_still_a_scratch_case() {
     let path = validation_dir().join("../scratch.toml");
     let text = std::fs::read_to_string(&path).unwrap();
-    match case::load_any(&path, &[]).unwrap() {
-        AnyCase::Scratch(l) => {
-            assert_eq!(l.text, text);
+    match recipe::load_any(&path, &[]).unwrap().case {
+        ParsedCase::Scratch(c, t) => {
+            assert_eq!(t, text);
             let (direct, _) = case::parse(&text, "scratch.toml", &[]).unwrap();
-            assert_eq!(l.case, direct);
+            assert_eq!(c, direct);
         }
-        AnyCase::General(_) => panic!("scratch.toml read as a general case"),
+        ParsedCase::General(..) => panic!("scratch.toml read as a general case"),
     }
 }
 
@@ -120,7 +122,7 @@ fn wave_speed_case_front_moves_at_the_p_wave_speed() {
     // reference: c_p = √((K + 4G/3)/ρ) for the seed copper (E = 124 GPa, ν = 0.34,
     // ρ = 8960 kg/m³) = 4615 m/s, within 2 %; the stress behind the front ρ c_p v within 5 %
     let mut run = run_of("wave_speed.toml", &[]);
-    let dx = run.case.bodies[0].spacing.unwrap();
+    let dx = run.scene.bodies[0].spacing.unwrap();
     let cp = p_wave_speed(124e9, 0.34, 8960.0);
     assert!((cp - 4615.0).abs() < 1.0, "c_p {cp}");
     let (t1, t2) = (20.0 * dx / cp, 60.0 * dx / cp);
@@ -153,7 +155,7 @@ fn tension_homogeneous_case_is_deleted_at_the_table_strain() {
     // validation 5 as a case: ε_p at deletion against ε_f(1/3) = D1 + D2 exp(D3/3) of the
     // case's own damage constants (seed Table 3), within 1 %
     let mut run = run_of("tension_homogeneous.toml", &[]);
-    let d = run.case.bodies[0].material.damage.expect("damage");
+    let d = run.scene.bodies[0].material.damage.expect("damage");
     let reference = d.d1 + d.d2 * (d.d3 / 3.0).exp();
     while !run.finished() && run.sim.particles.active[0] {
         run.step().unwrap();
@@ -171,7 +173,7 @@ fn tension_homogeneous_case_is_deleted_at_the_table_strain() {
 fn patch_case_gradient_is_exact_at_interior_particles() {
     // v = b + A x on a jittered lattice: the renormalised gradient is A to 1e-10 relative
     let run = run_of("patch.toml", &[]);
-    let a = run.case.bodies[0].velocity_gradient.unwrap();
+    let a = run.scene.bodies[0].velocity_gradient.unwrap();
     let mut interior = 0;
     for (i, l) in run.sim.velocity_gradient.iter().enumerate() {
         if run.sim.geometry().exposed_area[i] > 0.0 {
@@ -229,7 +231,7 @@ hi = [4e-4, 4e-4, 4e-4]
 
 fn parse(text: &str, overrides: &[&str]) -> Result<GeneralCase, CaseError> {
     let sets: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    match case::parse_any(text, "small.toml", &sets)? {
+    match recipe::parse_any(text, "small.toml", &sets)? {
         ParsedCase::General(c, _) => Ok(c),
         ParsedCase::Scratch(..) => panic!("read as a scratch case"),
     }
@@ -237,7 +239,7 @@ fn parse(text: &str, overrides: &[&str]) -> Result<GeneralCase, CaseError> {
 
 fn build(text: &str, overrides: &[&str]) -> Result<GeneralRun, GeneralError> {
     let c = parse(text, overrides)?;
-    GeneralRun::new(&c, "small.toml")
+    GeneralRun::from_scene(&c, "small.toml")
 }
 
 fn invalid_key(e: &CaseError) -> &str {
@@ -382,8 +384,13 @@ body_above = true
         "{:?}",
         run.sim.particles.v[top]
     );
-    assert!(run.history.len() as u64 == run.sim.step + 1);
-    let csv = run.history_csv();
+    assert!(run.probes.history.as_ref().unwrap().rows.len() as u64 == run.sim.step + 1);
+    let csv = run
+        .probes
+        .history
+        .as_ref()
+        .unwrap()
+        .csv(run.sim.tools.len());
     assert!(csv.starts_with("t_s,step,dt_s,kinetic_J"));
     assert!(csv.lines().next().unwrap().ends_with("tool0_fz_N"));
 }
@@ -416,7 +423,7 @@ proptest! {
                 b.cuboid.map(|q| (0..3).map(|a| (q.hi[a] - q.lo[a]) / dx).product()).unwrap_or(1.0)
             }).sum();
             if n < 1e4 {
-                let _ = GeneralRun::new(&c, "small.toml");
+                let _ = GeneralRun::from_scene(&c, "small.toml");
             }
         }
     }
@@ -477,7 +484,7 @@ fn taylor_case_builds_the_taylor_bar_of_the_test() {
     let bar = fvpm_core::taylor::TaylorBar::new(&params).unwrap();
     let (a, b) = (&run.sim.particles, &bar.sim.particles);
     assert_eq!(a.len(), b.len());
-    assert!((run.case.bodies[0].spacing.unwrap() - bar.dx).abs() < 1e-15);
+    assert!((run.scene.bodies[0].spacing.unwrap() - bar.dx).abs() < 1e-15);
     for i in 0..a.len() {
         for c in 0..3 {
             assert!(
@@ -505,7 +512,7 @@ fn taylor_case_final_shape() {
     // length 21.45 mm (±3 %); length = highest centre + Δx/2, radius = outermost centre of
     // the first layer + its initial distance to the bar's surface (as in fvpm_core::taylor)
     let mut run = run_of("taylor.toml", &[]);
-    let dx = run.case.bodies[0].spacing.unwrap();
+    let dx = run.scene.bodies[0].spacing.unwrap();
     let r0 = 3.2e-3;
     let first: Vec<usize> = (0..run.sim.particles.len())
         .filter(|&i| run.sim.particles.x[i][2] < 0.5 * dx)

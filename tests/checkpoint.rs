@@ -5,9 +5,9 @@
 use std::path::PathBuf;
 
 use fvpm_core::case;
-use fvpm_core::checkpoint::{self, CheckpointError};
-use fvpm_core::output::RunOutputs;
-use fvpm_core::scratch::{DriverState, ScratchRun};
+use fvpm_core::recipe::ParsedCase;
+use fvpm_core::run::checkpoint::{self, CheckpointError};
+use fvpm_core::run::{Outputs, Run};
 use fvpm_core::snapshot;
 use fvpm_core::solver::state::SolverState;
 use fvpm_core::solver::Kind;
@@ -44,6 +44,15 @@ fn tiny_case_with(half: bool, extra: &[&str]) -> (case::Case, String) {
     case::parse(&text, "cases/scratch.toml", &overrides).expect("tiny case")
 }
 
+/// The run of a scratch recipe with its case text.
+fn build(case: &case::Case, text: &str) -> Run {
+    Run::new(
+        ParsedCase::Scratch(case.clone(), text.to_string()),
+        "cases/scratch.toml",
+    )
+    .unwrap()
+}
+
 fn scratch_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&d);
@@ -51,8 +60,9 @@ fn scratch_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Every number of a solver state and a driver state as bits, in a fixed order.
-fn fingerprint(s: &SolverState, d: &DriverState) -> Vec<u64> {
+/// Every number of a solver state and of the scratch probes of `d` as bits, in a fixed
+/// order.
+fn fingerprint(s: &SolverState, d: &Run) -> Vec<u64> {
     let mut out = Vec::new();
     let mut f = |v: f64| out.push(v.to_bits());
     let p = &s.particles;
@@ -103,7 +113,8 @@ fn fingerprint(s: &SolverState, d: &DriverState) -> Vec<u64> {
     s.volume.iter().copied().for_each(&mut f);
     s.x_build.iter().flatten().copied().for_each(&mut f);
     s.neighbours.index.iter().for_each(|&k| f(f64::from(k)));
-    for r in &d.records {
+    let loads = &d.probes.tool_loads[0];
+    for r in &loads.rows {
         [
             r.t_s,
             r.x_m,
@@ -116,9 +127,9 @@ fn fingerprint(s: &SolverState, d: &DriverState) -> Vec<u64> {
         .into_iter()
         .for_each(&mut f);
     }
-    [d.next_record, d.initial_level, d.max_penetration]
-        .into_iter()
-        .for_each(&mut f);
+    let level = d.scratch.as_ref().unwrap().initial_level;
+    let deepest = d.probes.penetration.as_ref().unwrap().max;
+    [loads.next, level, deepest].into_iter().for_each(&mut f);
     let tools = serde_json::to_string(&s.tools).unwrap();
     out.extend(tools.bytes().map(u64::from));
     out
@@ -131,7 +142,7 @@ fn first_difference(a: &[u64], b: &[u64]) -> Option<usize> {
     a.iter().zip(b).position(|(x, y)| x != y)
 }
 
-fn steps(run: &mut ScratchRun, n: u64) {
+fn steps(run: &mut Run, n: u64) {
     while run.sim.step < n {
         run.step().expect("step");
     }
@@ -170,30 +181,27 @@ fn resume_is_bit_identical(half: bool) {
 fn resume_is_bit_identical_with(half: bool, extra: &[&str], name: &str) {
     let (case, text) = tiny_case_with(half, extra);
     let total = 120;
-    let mut straight = ScratchRun::new(&case).unwrap();
+    let mut straight = build(&case, &text);
     steps(&mut straight, total);
-    let reference = fingerprint(&straight.sim.capture_state(), &straight.driver_state());
+    let reference = fingerprint(&straight.sim.capture_state(), &straight);
 
     // k = 37 is not a multiple of geometry_interval = 4: the cached geometry belongs to the
     // positions of step 36, so a resume that recomputed it from the current ones would drift
     let k = 37;
     let dir = scratch_dir(name);
-    let mut first = ScratchRun::new(&case).unwrap();
-    let outputs = RunOutputs::start(&dir, &first, &text).unwrap();
+    let mut first = build(&case, &text);
+    let outputs = Outputs::start(&dir, &first).unwrap();
     steps(&mut first, k);
     let path = dir.join("checkpoint.h5");
     checkpoint::write(&path, &first, &outputs, 0.0).unwrap();
-    let at_k = fingerprint(&first.sim.capture_state(), &first.driver_state());
+    let at_k = fingerprint(&first.sim.capture_state(), &first);
     let builds_at_k = first.sim.neighbour_builds;
     drop(first);
 
     let resumed = checkpoint::read(&path).unwrap();
     let mut second = resumed.run;
     assert_eq!(
-        first_difference(
-            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
-            &at_k
-        ),
+        first_difference(&fingerprint(&second.sim.capture_state(), &second), &at_k),
         None,
         "the restored state differs from the captured one"
     );
@@ -204,15 +212,15 @@ fn resume_is_bit_identical_with(half: bool, extra: &[&str], name: &str) {
     let builds = second.sim.neighbour_builds;
     assert_eq!(
         first_difference(
-            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
+            &fingerprint(&second.sim.capture_state(), &second),
             &reference
         ),
         None,
         "resumed run differs from the uninterrupted one"
     );
     assert_eq!(
-        fvpm_core::io::forces_csv(&second.records),
-        fvpm_core::io::forces_csv(&straight.records)
+        second.probes.tool_loads[0].csv(),
+        straight.probes.tool_loads[0].csv()
     );
     // the stretch after the checkpoint rebuilt the neighbour list at least once
     assert!(builds > builds_at_k, "no rebuild after step {k}");
@@ -222,23 +230,24 @@ fn resume_is_bit_identical_with(half: bool, extra: &[&str], name: &str) {
 fn a_resume_without_the_carried_state_drifts() {
     // the control for the test above: putting back only the particles and books (no
     // accelerations, no cached geometry) does not continue the run bit for bit
-    let (case, _) = tiny_case();
+    let (case, text) = tiny_case();
     let total = 60;
-    let mut straight = ScratchRun::new(&case).unwrap();
+    let mut straight = build(&case, &text);
     steps(&mut straight, total);
-    let mut first = ScratchRun::new(&case).unwrap();
+    let mut first = build(&case, &text);
     steps(&mut first, 37);
     let mut partial = first.sim.capture_state();
-    let fresh = ScratchRun::new(&case).unwrap().sim.capture_state();
+    let fresh = build(&case, &text).sim.capture_state();
     partial.accel = fresh.accel;
-    let mut second = ScratchRun::new(&case).unwrap();
+    let mut second = build(&case, &text);
     second.sim.restore_state(partial).unwrap();
-    second.restore_driver_state(first.driver_state());
+    second.probes = first.probes.clone();
+    second.scratch = first.scratch.clone();
     steps(&mut second, total);
     assert_ne!(
         first_difference(
-            &fingerprint(&second.sim.capture_state(), &second.driver_state()),
-            &fingerprint(&straight.sim.capture_state(), &straight.driver_state())
+            &fingerprint(&second.sim.capture_state(), &second),
+            &fingerprint(&straight.sim.capture_state(), &straight)
         ),
         None
     );
@@ -247,13 +256,13 @@ fn a_resume_without_the_carried_state_drifts() {
 #[test]
 fn snapshot_arrays_read_back_exactly() {
     let (case, text) = tiny_case();
-    let mut run = ScratchRun::new(&case).unwrap();
+    let mut run = build(&case, &text);
     steps(&mut run, 30);
     let dir = scratch_dir("snapshot-read-back");
     let mut series = snapshot::Series::new(&dir);
-    let path = series.write(&run, &text).unwrap();
+    let path = series.write_shot(&run.shot(), &text).unwrap();
     // the same state is not written twice
-    assert_eq!(series.write(&run, &text).unwrap(), path);
+    assert_eq!(series.write_shot(&run.shot(), &text).unwrap(), path);
     assert_eq!(series.entries.len(), 1);
     let s = snapshot::read_snapshot(&path).unwrap();
     let p = &run.sim.particles;
@@ -272,7 +281,7 @@ fn snapshot_arrays_read_back_exactly() {
     assert_eq!(s.volume, vol);
     assert_eq!(s.id, p.id);
     assert!(s.active.iter().all(|&a| a == 1));
-    assert_eq!(s.indenter_centre, run.sphere().centre);
+    assert_eq!(s.indenter_centre, run.shot().indenter.unwrap().centre);
     assert_eq!(s.indenter_force, run.sim.tool_forces[0]);
     let xdmf = std::fs::read_to_string(dir.join(snapshot::XDMF_NAME)).unwrap();
     assert!(xdmf.contains("particles_0000.h5:/particles/positions"));
@@ -283,9 +292,9 @@ fn snapshot_arrays_read_back_exactly() {
 #[test]
 fn damaged_checkpoints_are_errors() {
     let (case, text) = tiny_case();
-    let run = ScratchRun::new(&case).unwrap();
+    let run = build(&case, &text);
     let dir = scratch_dir("damaged-checkpoints");
-    let outputs = RunOutputs::start(&dir, &run, &text).unwrap();
+    let outputs = Outputs::start(&dir, &run).unwrap();
     let good = dir.join("checkpoint.h5");
     checkpoint::write(&good, &run, &outputs, 0.0).unwrap();
     let bytes = std::fs::read(&good).unwrap();
@@ -355,12 +364,12 @@ fn a_restored_simulation_equals_the_captured_one_field_by_field() {
 }
 
 fn restored_equals_captured(half: bool) {
-    let (case, _) = tiny_case_model(half);
-    let mut first = ScratchRun::new(&case).unwrap();
+    let (case, text) = tiny_case_model(half);
+    let mut first = build(&case, &text);
     steps(&mut first, 37);
-    let mut second = ScratchRun::new(&case).unwrap();
+    let mut second = build(&case, &text);
     second.sim.restore_state(first.sim.capture_state()).unwrap();
-    let show = |r: &ScratchRun| strip_field(&strip_field(&format!("{:?}", r.sim), "boxes"), "own");
+    let show = |r: &Run| strip_field(&strip_field(&format!("{:?}", r.sim), "boxes"), "own");
     let (a, b) = (show(&first), show(&second));
     if a != b {
         let k = a

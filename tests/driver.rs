@@ -1,12 +1,13 @@
 //! Guards of the single run driver (issue 13): a scratch recipe lowered into a general
-//! scene (a `scratch_specimen` body and a sphere tool whose path is anchored on the built
-//! surface) steps to the same bits as the scratch driver, for the full and the half model.
+//! scene steps to the same bits as the same scene written out by hand (a
+//! `scratch_specimen` body and a sphere tool whose path is anchored on the built surface),
+//! for the full and the half model. Before the scratch driver was deleted the same test
+//! compared it with the hand-written scene: the fingerprints it prints were the same then.
 
 use fvpm_core::case;
 use fvpm_core::general::{Body, GeneralCase, GeneralOutput, SceneKind, SphereShape, ToolSpec};
-use fvpm_core::general_run::GeneralRun;
+use fvpm_core::run::Run;
 use fvpm_core::scene::scratch_specimen;
-use fvpm_core::scratch::ScratchRun;
 use fvpm_core::solver::state::SolverState;
 
 /// The seed case on an 866-particle specimen (80 µm spacing).
@@ -117,8 +118,8 @@ const STEPS: u64 = 40;
 
 fn lowered_equals_scratch(half: bool) {
     let c = tiny(half);
-    let mut scratch = ScratchRun::new(&c).unwrap();
-    let mut general = GeneralRun::new(&by_hand(&c), "by hand").unwrap();
+    let mut scratch = Run::from_recipe(&c).unwrap();
+    let mut general = Run::from_scene(&by_hand(&c), "by hand").unwrap();
     assert_eq!(
         fingerprint(&scratch.sim.capture_state()),
         fingerprint(&general.sim.capture_state()),
@@ -133,15 +134,18 @@ fn lowered_equals_scratch(half: bool) {
         fingerprint(&general.sim.capture_state()),
     );
     println!("half = {half}: fingerprint after {STEPS} steps {a:016x}");
-    assert_eq!(a, b, "the lowered scene drifts from the scratch driver");
+    assert_eq!(
+        a, b,
+        "the lowered recipe drifts from the scene written by hand"
+    );
 }
 
 #[test]
-fn lowered_scratch_steps_like_the_scratch_driver_full_model() {
+fn lowered_recipe_steps_like_the_scene_by_hand_full_model() {
     lowered_equals_scratch(false);
 }
 
 #[test]
-fn lowered_scratch_steps_like_the_scratch_driver_half_model() {
+fn lowered_recipe_steps_like_the_scene_by_hand_half_model() {
     lowered_equals_scratch(true);
 }

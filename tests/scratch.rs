@@ -2,7 +2,10 @@
 //! 2–4), and determinism of a whole run across thread counts.
 
 use fvpm_core::case;
-use fvpm_core::scratch::{ScratchRun, Topography};
+use fvpm_core::post::topography::Topography;
+use fvpm_core::run::outputs::residual_topography;
+use fvpm_core::run::summary::summary;
+use fvpm_core::run::Run;
 
 fn case_text() -> String {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
@@ -11,12 +14,12 @@ fn case_text() -> String {
 
 /// The seed case at 1/8 of an indenter diameter per particle on a smaller specimen:
 /// descent to `depth`, then a slide of 2.5 R.
-fn coarse(depth: f64) -> ScratchRun {
+fn coarse(depth: f64) -> Run {
     coarse_model(depth, false)
 }
 
 /// [`coarse`], as the full model or as the half model (y ≥ 0 with a symmetry plane).
-fn coarse_model(depth: f64, half: bool) -> ScratchRun {
+fn coarse_model(depth: f64, half: bool) -> Run {
     let overrides: Vec<String> = [
         "specimen.finest_spacing=40e-6".to_string(),
         "specimen.refined_radius=200e-6".to_string(),
@@ -29,7 +32,7 @@ fn coarse_model(depth: f64, half: bool) -> ScratchRun {
     ]
     .to_vec();
     let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
-    ScratchRun::new(&c).unwrap()
+    Run::from_recipe(&c).unwrap()
 }
 
 #[test]
@@ -38,48 +41,49 @@ fn coarse_scratch_loads_symmetry_contact_and_half_model() {
     while !run.finished() {
         run.step().unwrap();
     }
-    let topo = run.topography();
-    let ind = run.case.indenter.clone();
+    let topo = residual_topography(&run).unwrap();
+    let ind = run.scratch.as_ref().unwrap().indenter.clone();
     let xmid = ind.start_x + 0.5 * ind.slide_distance;
     let prof = topo.profile_at(xmid);
-    let groove = Topography::groove(&prof, run.initial_level);
-    let s = fvpm_core::io::summary(&run, groove, 0.0, 1, None);
+    let groove = Topography::groove(&prof, run.scratch.as_ref().unwrap().initial_level);
+    let s = summary(&run, Some(groove), 0.0, 1, None);
+    let x = s.scratch.clone().unwrap();
     println!(
         "coarse h_s = 20 µm: {} particles, {} steps, L = {:.2} ± {:.2} N, F = {:.2} ± {:.2} N, lateral {:.3} N, groove depth {:.1} µm, width {:.0} µm, pile-up {:.1} µm, max centre penetration {:.3} of 2h, energy error {:.3}",
         s.particles,
         s.steps,
-        s.normal_load_mean_N,
-        s.normal_load_std_N,
-        s.tangential_force_mean_N,
-        s.tangential_force_std_N,
-        s.lateral_force_mean_N,
-        1e6 * s.groove_depth_m,
-        1e6 * s.groove_width_m,
-        1e6 * s.pileup_height_m,
-        s.max_penetration_fraction,
+        x.normal_load_mean_N,
+        x.normal_load_std_N,
+        x.tangential_force_mean_N,
+        x.tangential_force_std_N,
+        x.lateral_force_mean_N,
+        1e6 * x.groove_depth_m,
+        1e6 * x.groove_width_m,
+        1e6 * x.pileup_height_m,
+        x.max_penetration_fraction,
         s.energy_balance_error
     );
     // 4: steady loads inside the range spanned by the references at 20 µm
     // (validation-data §4.4 model: L ≈ 7.6 N, F ≈ 1.5 N, a lower estimate; peer codes on the
     // same scene: L 21–24 N, F 5–7.5 N): L in 6–30 N, F in 1.2–10 N.
     assert!(
-        (6.0..=30.0).contains(&s.normal_load_mean_N),
+        (6.0..=30.0).contains(&x.normal_load_mean_N),
         "L = {}",
-        s.normal_load_mean_N
+        x.normal_load_mean_N
     );
     assert!(
-        (1.2..=10.0).contains(&s.tangential_force_mean_N),
+        (1.2..=10.0).contains(&x.tangential_force_mean_N),
         "F = {}",
-        s.tangential_force_mean_N
+        x.tangential_force_mean_N
     );
     // 2: a frictionless scratch on a specimen symmetric about y = 0 has no mean lateral
     // force (within 5 % of L) and a groove symmetric about the scratch plane (the profile
     // at ±y agrees within 10 % of the groove depth)
     assert!(
-        s.lateral_force_mean_N.abs() <= 0.05 * s.normal_load_mean_N,
+        x.lateral_force_mean_N.abs() <= 0.05 * x.normal_load_mean_N,
         "lateral {} vs L {}",
-        s.lateral_force_mean_N,
-        s.normal_load_mean_N
+        x.lateral_force_mean_N,
+        x.normal_load_mean_N
     );
     let n = prof.len();
     let mut asym: f64 = 0.0;
@@ -90,15 +94,15 @@ fn coarse_scratch_loads_symmetry_contact_and_half_model() {
         }
     }
     assert!(
-        asym <= 0.1 * s.groove_depth_m,
+        asym <= 0.1 * x.groove_depth_m,
         "profile asymmetry {asym:e} m vs groove depth {:e} m",
-        s.groove_depth_m
+        x.groove_depth_m
     );
     // the groove is there: deeper than a third of the indentation depth
     assert!(
-        s.groove_depth_m > 20e-6 / 3.0,
+        x.groove_depth_m > 20e-6 / 3.0,
         "groove depth {}",
-        s.groove_depth_m
+        x.groove_depth_m
     );
     // the half model with its symmetry plane (solver S6) gives the same loads (within 2 %,
     // issue "speed against accuracy") and groove (depth within 5 %)
@@ -106,23 +110,27 @@ fn coarse_scratch_loads_symmetry_contact_and_half_model() {
     while !half.finished() {
         half.step().unwrap();
     }
-    let htopo = half.topography();
-    let hgroove = Topography::groove(&htopo.profile_at(xmid), half.initial_level);
-    let hs = fvpm_core::io::summary(&half, hgroove, 0.0, 1, None);
+    let htopo = residual_topography(&half).unwrap();
+    let hgroove = Topography::groove(
+        &htopo.profile_at(xmid),
+        half.scratch.as_ref().unwrap().initial_level,
+    );
+    let hs = summary(&half, Some(hgroove), 0.0, 1, None);
+    let hx = hs.scratch.clone().unwrap();
     println!(
         "half model: {} particles, L = {:.2} N, F = {:.2} N, groove depth {:.1} µm (full: {}, {:.2}, {:.2}, {:.1})",
         hs.particles,
-        hs.normal_load_mean_N,
-        hs.tangential_force_mean_N,
-        1e6 * hs.groove_depth_m,
+        hx.normal_load_mean_N,
+        hx.tangential_force_mean_N,
+        1e6 * hx.groove_depth_m,
         s.particles,
-        s.normal_load_mean_N,
-        s.tangential_force_mean_N,
-        1e6 * s.groove_depth_m
+        x.normal_load_mean_N,
+        x.tangential_force_mean_N,
+        1e6 * x.groove_depth_m
     );
     for (what, a, b) in [
-        ("L", hs.normal_load_mean_N, s.normal_load_mean_N),
-        ("F", hs.tangential_force_mean_N, s.tangential_force_mean_N),
+        ("L", hx.normal_load_mean_N, x.normal_load_mean_N),
+        ("F", hx.tangential_force_mean_N, x.tangential_force_mean_N),
     ] {
         assert!(
             (a / b - 1.0).abs() <= 0.02,
@@ -130,16 +138,16 @@ fn coarse_scratch_loads_symmetry_contact_and_half_model() {
         );
     }
     assert!(
-        (hs.groove_depth_m / s.groove_depth_m - 1.0).abs() <= 0.05,
+        (hx.groove_depth_m / x.groove_depth_m - 1.0).abs() <= 0.05,
         "half model groove depth {} vs full {}",
-        hs.groove_depth_m,
-        s.groove_depth_m
+        hx.groove_depth_m,
+        x.groove_depth_m
     );
     // 3: no particle centre ever ends inside the indenter by more than 1/2 of its box width
     assert!(
-        s.max_penetration_fraction <= 0.5,
+        x.max_penetration_fraction <= 0.5,
         "max centre penetration {} of 2h",
-        s.max_penetration_fraction
+        x.max_penetration_fraction
     );
     assert!(
         s.energy_balance_error < 0.1,
@@ -206,7 +214,7 @@ fn hertz_elastic_indentation() {
     let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
     let e = c.material.elastic;
     let estar = e.youngs_modulus / (1.0 - e.poisson_ratio * e.poisson_ratio);
-    let mut run = ScratchRun::new(&c).unwrap();
+    let mut run = Run::from_recipe(&c).unwrap();
     let mut ratios = Vec::new();
     let mut next = 0.5;
     while !run.finished() {
@@ -215,13 +223,16 @@ fn hertz_elastic_indentation() {
         let delta = speed * run.sim.time;
         if delta >= next * depth {
             let hertz = 4.0 / 3.0 * estar * r.sqrt() * delta.powf(1.5);
-            ratios.push(((r * delta).sqrt() / dx, run.loads().0 / hertz));
+            ratios.push((
+                (r * delta).sqrt() / dx,
+                run.indenter_loads().unwrap().loads(&run.sim)[0] / hertz,
+            ));
             next += 0.25;
         }
     }
     println!(
         "Hertz, {} particles: (a/dx, F/F_Hertz) = {ratios:.3?}",
-        run.stats.count
+        run.specimen.as_ref().unwrap().count
     );
     let &(a_dx, ratio) = ratios.last().unwrap();
     assert!(a_dx >= 3.99, "the contact spans only {a_dx} particles");
@@ -252,32 +263,33 @@ fn deep_scratch_at_large_plastic_strain_stays_stable() {
     .map(|s| s.to_string())
     .collect();
     let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
-    let mut run = ScratchRun::new(&c).unwrap();
+    let mut run = Run::from_recipe(&c).unwrap();
     while !run.finished() {
         if let Err(e) = run.step() {
             panic!("deep scratch stopped: {e}");
         }
     }
-    let ind = run.case.indenter.clone();
+    let ind = run.scratch.as_ref().unwrap().indenter.clone();
     let xmid = ind.start_x + 0.5 * ind.slide_distance;
-    let topo = run.topography();
+    let topo = residual_topography(&run).unwrap();
     let prof = topo.profile_at(xmid);
-    let groove = Topography::groove(&prof, run.initial_level);
-    let s = fvpm_core::io::summary(&run, groove, 0.0, 1, None);
+    let groove = Topography::groove(&prof, run.scratch.as_ref().unwrap().initial_level);
+    let s = summary(&run, Some(groove), 0.0, 1, None);
+    let x = s.scratch.clone().unwrap();
     let holes = prof
         .iter()
-        .filter(|(y, z)| y.abs() <= 0.5 * s.groove_width_m && !z.is_finite())
+        .filter(|(y, z)| y.abs() <= 0.5 * x.groove_width_m && !z.is_finite())
         .count();
     println!(
         "deep scratch h_s = 100 µm: {} particles, {} steps, L = {:.1} N, F = {:.1} N, energy error {:.4}, {} deleted, groove depth {:.1} µm, width {:.0} µm, {holes} profile points without a surface",
         s.particles,
         s.steps,
-        s.normal_load_mean_N,
-        s.tangential_force_mean_N,
+        x.normal_load_mean_N,
+        x.tangential_force_mean_N,
         s.energy_balance_error,
         s.deleted_particles,
-        1e6 * s.groove_depth_m,
-        1e6 * s.groove_width_m
+        1e6 * x.groove_depth_m,
+        1e6 * x.groove_width_m
     );
     assert!(
         s.energy_balance_error <= 0.05,
@@ -291,9 +303,9 @@ fn deep_scratch_at_large_plastic_strain_stays_stable() {
         s.particles
     );
     assert!(
-        s.groove_depth_m > 50e-6,
+        x.groove_depth_m > 50e-6,
         "groove depth {}",
-        s.groove_depth_m
+        x.groove_depth_m
     );
     assert_eq!(holes, 0, "the surface has holes across the groove");
 }

@@ -2,7 +2,7 @@
 //! (4/3) E* √R δ^{3/2} during the descent. `hertz [finest_spacing] [speed] [key=value …]`
 //! (extra arguments are case overrides as with `--set`).
 use fvpm_core::case;
-use fvpm_core::scratch::ScratchRun;
+use fvpm_core::run::Run;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dx: f64 = args.first().and_then(|s| s.parse().ok()).unwrap_or(7e-6);
@@ -28,12 +28,12 @@ fn main() {
     let mut ov = ov;
     ov.extend(args.iter().skip(2).cloned());
     let (c, _) = case::parse(&text, "cases/scratch.toml", &ov).unwrap();
-    let mut run = ScratchRun::new(&c).unwrap();
+    let mut run = Run::from_recipe(&c).unwrap();
     let e = c.material.elastic;
     let estar = e.youngs_modulus / (1.0 - e.poisson_ratio * e.poisson_ratio);
     println!(
         "{} particles, a/dx at full depth {:.1}",
-        run.stats.count,
+        run.sim.particles.len(),
         (r * depth).sqrt() / dx
     );
     let mut next = 0.25;
@@ -41,7 +41,7 @@ fn main() {
         run.step().unwrap();
         let delta = speed * run.sim.time;
         if delta >= next * depth {
-            let f = run.loads().0;
+            let f = run.indenter_loads().unwrap().loads(&run.sim)[0];
             let fh = 4.0 / 3.0 * estar * r.sqrt() * delta.powf(1.5);
             println!(
                 "delta/R {:.4} a/dx {:.1} F {:.4} N Hertz {:.4} N ratio {:.3}",

@@ -24,7 +24,7 @@ use std::time::Instant;
 use fvpm_core::case;
 use fvpm_core::contact::Tool;
 use fvpm_core::material::{self, Heating, Material};
-use fvpm_core::scratch::ScratchRun;
+use fvpm_core::run::Run;
 use fvpm_core::solver::Simulation;
 use rayon::prelude::*;
 
@@ -215,7 +215,7 @@ fn main() {
     let overrides: Vec<String> = args.iter().skip(2).cloned().collect();
     let lc = case::load(std::path::Path::new("cases/scratch.toml"), &overrides)
         .expect("cases/scratch.toml loads (run from the workspace root)");
-    let mut run = ScratchRun::new(&lc.case).expect("the scratch scene builds");
+    let mut run = Run::from_recipe(&lc.case).expect("the scratch scene builds");
     configure(&mut run.sim, OFF);
     let descent = (lc.case.indenter.descent_time() / run.sim.dt).ceil() as usize;
     let t = Instant::now();
@@ -247,8 +247,8 @@ fn main() {
         t.elapsed().as_secs_f64(),
         base.time,
         1e6 * sphere.centre[0],
-        run.loads().0,
-        run.loads().1,
+        run.indenter_loads().unwrap().loads(&run.sim)[0],
+        run.indenter_loads().unwrap().loads(&run.sim)[1],
         rayon::current_num_threads()
     );
 

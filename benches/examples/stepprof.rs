@@ -5,7 +5,7 @@
     clippy::manual_is_multiple_of
 )] // exploratory study tools
 use fvpm_core::case;
-use fvpm_core::scratch::ScratchRun;
+use fvpm_core::run::Run;
 use std::time::Instant;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -16,11 +16,11 @@ fn main() {
     )
     .unwrap();
     let t = Instant::now();
-    let mut run = ScratchRun::new(&lc.case).unwrap();
+    let mut run = Run::from_recipe(&lc.case).unwrap();
     println!(
         "setup {:?}, {} particles, dt {:e}",
         t.elapsed(),
-        run.stats.count,
+        run.sim.particles.len(),
         run.sim.dt
     );
     let t = Instant::now();
@@ -31,7 +31,7 @@ fn main() {
     println!(
         "{steps} steps: {:.2} ms/step, {:.2} us per particle-step, threads {}",
         1e3 * el / steps as f64,
-        1e6 * el / (steps as f64 * run.stats.count as f64),
+        1e6 * el / (steps as f64 * run.sim.particles.len() as f64),
         rayon::current_num_threads()
     );
 }

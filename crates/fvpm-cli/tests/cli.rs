@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use fvpm_core::{case, checkpoint, snapshot};
+use fvpm_core::run::checkpoint;
+use fvpm_core::{case, snapshot};
 
 const FVPM: &str = env!("CARGO_BIN_EXE_fvpm");
 

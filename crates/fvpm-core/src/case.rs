@@ -177,67 +177,6 @@ pub fn resolve_output_dir(file: &Path, dir: &Path, out: Option<&Path>) -> PathBu
     }
 }
 
-/// A case of either kind, as read from a file (see [`load_any`]).
-// made once per run and matched at once: the variants' size difference costs nothing
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone)]
-pub enum AnyCase {
-    /// No top-level `scene` key: a scratch case ([`Case`]).
-    Scratch(LoadedCase),
-    /// `scene = "general"`: a general scene ([`crate::general::GeneralCase`]).
-    General(crate::general::LoadedGeneral),
-}
-
-/// Read a case file of either kind: the top-level key `scene` selects it (absent: the
-/// scratch format, `"general"`: a general scene). Overrides, parsing and validation as
-/// in [`load`].
-pub fn load_any(path: &Path, overrides: &[String]) -> Result<AnyCase, CaseError> {
-    let (file, text) = read_text(path)?;
-    parse_any(&text, &file, overrides).map(|parsed| match parsed {
-        ParsedCase::Scratch(case, text) => AnyCase::Scratch(LoadedCase {
-            case,
-            file: path.to_path_buf(),
-            text,
-        }),
-        ParsedCase::General(case, text) => AnyCase::General(crate::general::LoadedGeneral {
-            case,
-            file: path.to_path_buf(),
-            text,
-        }),
-    })
-}
-
-/// A parsed and validated case of either kind, with its effective text.
-#[allow(clippy::large_enum_variant)] // as AnyCase
-#[derive(Debug, Clone)]
-pub enum ParsedCase {
-    Scratch(Case, String),
-    General(crate::general::GeneralCase, String),
-}
-
-/// Parse and validate case text of either kind (see [`load_any`]).
-pub fn parse_any(text: &str, file: &str, overrides: &[String]) -> Result<ParsedCase, CaseError> {
-    let (table, effective) = effective_text(text, file, overrides)?;
-    match table.get("scene") {
-        None => {
-            let case: Case = deserialize(&effective, file, overrides)?;
-            case.validate(file)?;
-            Ok(ParsedCase::Scratch(case, effective))
-        }
-        Some(toml::Value::String(s)) if s == "general" => {
-            let case: crate::general::GeneralCase = deserialize(&effective, file, overrides)?;
-            case.validate(file)?;
-            Ok(ParsedCase::General(case, effective))
-        }
-        Some(other) => Err(CaseError::Invalid {
-            file: file.to_string(),
-            key: "scene".into(),
-            value: other.to_string(),
-            why: "must be \"general\" (leave it out for a scratch case)".into(),
-        }),
-    }
-}
-
 fn read_text(path: &Path) -> Result<(String, String), CaseError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
@@ -270,7 +209,7 @@ pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<(Case, Stri
 
 /// The file's text as a TOML table with the overrides applied, and the effective text
 /// (the file's own text when there are no overrides).
-fn effective_text(
+pub(crate) fn effective_text(
     text: &str,
     file: &str,
     overrides: &[String],
@@ -299,7 +238,7 @@ fn effective_text(
 
 /// Deserialise the effective text strictly; the error names the file (and says when the
 /// overrides were applied, since the lines are then those of the rewritten text).
-fn deserialize<T: serde::de::DeserializeOwned>(
+pub(crate) fn deserialize<T: serde::de::DeserializeOwned>(
     effective: &str,
     file: &str,
     overrides: &[String],

@@ -1,24 +1,8 @@
-//! The particle cloud: a structure of arrays, one entry per particle, indexed 0..N.
-//!
-//! Deleted particles keep their slot (so ids, array views and outputs stay stable) and are
-//! marked `active = false`; every later computation skips them.
+//! The particles' axis-aligned boxes, and the checks of positions and half-widths that
+//! every geometric routine relies on. (The particle arrays themselves are the solver's
+//! `Particles`.)
 
 use crate::error::GeometryError;
-
-/// Particle data as a structure of arrays. Units: m, kg.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Cloud {
-    /// Kernel centres x_i (m).
-    pub x: Vec<[f64; 3]>,
-    /// Box half-widths h_i (m): the support of W_i is the open cube |x − x_i|_∞ < h_i.
-    pub h: Vec<f64>,
-    /// Particle masses m_i (kg).
-    pub mass: Vec<f64>,
-    /// Stable particle identifiers (unchanged by deletion).
-    pub id: Vec<u64>,
-    /// `false` once a particle is deleted: it then drops out of every computation.
-    pub active: Vec<bool>,
-}
 
 /// Axis-aligned boxes lo_i = x_i − h_i, hi_i = x_i + h_i, computed once per step.
 ///
@@ -32,34 +16,6 @@ pub struct Boxes {
 
 /// Largest particle count the 32-bit neighbour indices address.
 pub const MAX_PARTICLES: usize = u32::MAX as usize - 1;
-
-impl Cloud {
-    /// A cloud of particles with unit mass, ids 0..N, all active, after checking the input.
-    pub fn new(x: Vec<[f64; 3]>, h: Vec<f64>) -> Result<Self, GeometryError> {
-        validate(&x, &h)?;
-        let n = x.len();
-        Ok(Cloud {
-            x,
-            h,
-            mass: vec![1.0; n],
-            id: (0..n as u64).collect(),
-            active: vec![true; n],
-        })
-    }
-
-    pub fn len(&self) -> usize {
-        self.x.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
-    }
-
-    /// The boxes of all particles (inactive ones included; callers skip them by `active`).
-    pub fn boxes(&self) -> Boxes {
-        Boxes::new(&self.x, &self.h)
-    }
-}
 
 impl Boxes {
     pub fn new(x: &[[f64; 3]], h: &[f64]) -> Self {

@@ -1,16 +1,16 @@
 //! General scene cases: bodies built from primitives on lattices, per-body material and
 //! initial velocity, velocity-held regions, rigid tools, symmetry planes, an end time and
 //! an output interval. Selected by the top-level key `scene = "general"` (without it a
-//! file is a scratch case, [`crate::case::Case`]); read by [`crate::case::load_any`].
+//! file is a scratch case, [`crate::case::Case`]); read by [`crate::recipe::load_any`].
 //!
 //! Strict TOML like every case (serde `deny_unknown_fields`, no `flatten`), SI units; every
 //! key is documented in `cases/README.md` ("General cases"). [`GeneralCase::validate`]
 //! checks each value on its own; [`build`] makes the lattices and checks what needs them
 //! (overlapping bodies, regions that hold no particle). Both report a
 //! [`CaseError`] that names the file, the key, the value and the reason; neither panics.
-//! The driver is [`crate::general_run`].
+//! The driver is [`crate::run`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Deserialize;
 
@@ -70,6 +70,8 @@ pub struct GeneralOutput {
     pub interval: f64,
     /// Interval between particle snapshots (s); 0 writes only the first and the last.
     pub snapshot_interval: f64,
+    /// Interval between checkpoints (s); 0 writes none.
+    pub checkpoint_interval: f64,
 }
 
 impl Default for GeneralOutput {
@@ -78,6 +80,7 @@ impl Default for GeneralOutput {
             dir: PathBuf::from("out"),
             interval: 0.0,
             snapshot_interval: 0.0,
+            checkpoint_interval: 0.0,
         }
     }
 }
@@ -270,23 +273,6 @@ pub fn ramp_factor(t: f64, ramp: f64) -> f64 {
     }
 }
 
-/// A general case as read from a file, with where it came from.
-#[derive(Debug, Clone)]
-pub struct LoadedGeneral {
-    pub case: GeneralCase,
-    /// The case file (for messages and relative paths).
-    pub file: PathBuf,
-    /// The effective case text (after overrides), stored with the outputs.
-    pub text: String,
-}
-
-impl LoadedGeneral {
-    /// Output folder: `out` if given, else the case's `output.dir` relative to the file.
-    pub fn output_dir(&self, out: Option<&Path>) -> PathBuf {
-        crate::case::resolve_output_dir(&self.file, &self.case.output.dir, out)
-    }
-}
-
 /// Builds [`CaseError::Invalid`] for one file.
 struct Bad<'a>(&'a str);
 
@@ -340,6 +326,10 @@ impl GeneralCase {
         bad.positive("end_time", self.end_time)?;
         bad.nonneg("output.interval", self.output.interval)?;
         bad.nonneg("output.snapshot_interval", self.output.snapshot_interval)?;
+        bad.nonneg(
+            "output.checkpoint_interval",
+            self.output.checkpoint_interval,
+        )?;
         self.solver
             .validate()
             .map_err(|e| bad.at("solver", "", e.to_string()))?;
@@ -644,13 +634,17 @@ fn lattice(
     b: &Body,
     bad: &Bad,
     key: &str,
+    prebuilt: Option<Specimen>,
 ) -> Result<(Specimen, Footprint, [f64; 3], f64), CaseError> {
     let scene_err = |what: &str| {
         let key = format!("{key}.{what}");
         move |e: crate::scene::SceneError| bad.at(key.clone(), "", e.to_string())
     };
     if let Some(p) = &b.scratch_specimen {
-        let spec = scratch_specimen(p).map_err(scene_err("scratch_specimen"))?;
+        let spec = match prebuilt {
+            Some(s) => s,
+            None => scratch_specimen(p).map_err(scene_err("scratch_specimen"))?,
+        };
         // the box around its centres (it is not a lattice of one spacing)
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -733,6 +727,16 @@ fn initial_velocity(
 /// overlapping bodies, a region without particles, and the lattice builders' own (an
 /// extent that is not a whole multiple of the spacing, too many particles).
 pub fn build(case: &GeneralCase, file: &str) -> Result<Scene, CaseError> {
+    build_with(case, file, Vec::new())
+}
+
+/// [`build`] with the scratch specimens of some bodies built already: `prebuilt[k]`, if
+/// given, is body k's (built from its own `scratch_specimen` parameters).
+pub fn build_with(
+    case: &GeneralCase,
+    file: &str,
+    mut prebuilt: Vec<Option<Specimen>>,
+) -> Result<Scene, CaseError> {
     let bad = Bad(file);
     let mut setup = Setup {
         options: case.solver,
@@ -742,7 +746,8 @@ pub fn build(case: &GeneralCase, file: &str) -> Result<Scene, CaseError> {
     let mut footprints = Vec::new();
     for (k, b) in case.bodies.iter().enumerate() {
         let key = format!("body[{k}]");
-        let (spec, fp, origin, dx) = lattice(b, &bad, &key)?;
+        let given = prebuilt.get_mut(k).and_then(Option::take);
+        let (spec, fp, origin, dx) = lattice(b, &bad, &key, given)?;
         let start = setup.x.len();
         for (i, x0) in spec.x.iter().enumerate() {
             let mut x = *x0;

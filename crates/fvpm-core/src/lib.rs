@@ -7,42 +7,44 @@
 //! Units: SI throughout (m, kg, s, Pa, N), `f64`.
 //!
 //! Modules, one job each:
-//! - [`cloud`]: the particle cloud as a structure of arrays, and its axis-aligned boxes.
+//! - [`cloud`]: the particles' axis-aligned boxes and their input checks.
 //! - [`neighbours`]: all pairs of overlapping (or touching) boxes, as a symmetric CSR list.
 //! - [`geometry`]: exact particle volumes V_i, interaction vectors Γ_ij, β_ij and the
 //!   free-surface vectors B_i, by one sweep per box face (`docs/theory.md`).
 //! - [`material`]: equation of state, Johnson–Cook flow stress, radial return, damage.
 //! - [`solver`]: the explicit updated-Lagrangian scheme; [`solver::state`] captures and
 //!   restores its complete dynamic state.
-//! - [`contact`], [`scene`], [`scratch`]: rigid tools, the hull specimen, the scratch driver.
-//! - [`case`]: strict TOML cases, of either kind ([`case::load_any`]);
-//!   [`general`]: the general scene vocabulary (bodies, held regions, tools, planes) and
-//!   the set-up it describes; [`general_run`]: its driver and outputs.
-//! - [`io`]: CSV/JSON/PNG results and atomic writes; `h5` (private): HDF5 plumbing;
-//!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar; [`checkpoint`]: checkpoint files;
-//!   [`output`]: the output schedule of a run (snapshots, checkpoints, final results).
+//! - [`contact`], [`scene`]: rigid tools, the hull specimen and the lattices.
+//! - [`case`]: strict TOML, the loader and overrides, and the scratch recipe's schema
+//!   ([`case::Case`]); [`general`]: the general scene (bodies, held regions, tools,
+//!   planes) and the set-up it describes; [`recipe`]: which kind a file holds
+//!   ([`recipe::load_any`]), and the scratch recipe lowered into a general scene.
+//! - [`run`]: the one driver of every case ([`run::Run`]: `step_toward`, probes), its
+//!   output schedule and files ([`run::outputs`]), summary and checkpoints.
+//! - [`post`]: post-processing on a run's particles (the residual topography).
+//! - [`io`]: atomic writes and the PNG encoder; `h5` (private): HDF5 plumbing;
+//!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar (plain data, no run).
 //! - [`taylor`]: the Taylor impact benchmark (copper bar on a rigid frictionless wall).
 
 pub mod case;
-pub mod checkpoint;
 pub mod cloud;
 pub mod contact;
 pub mod error;
 pub mod general;
-pub mod general_run;
 pub mod geometry;
 pub(crate) mod h5;
 pub mod io;
 pub mod material;
 pub mod neighbours;
-pub mod output;
+pub mod post;
+pub mod recipe;
+pub mod run;
 pub mod scene;
-pub mod scratch;
 pub mod snapshot;
 pub mod solver;
 pub mod taylor;
 
-pub use cloud::{Boxes, Cloud};
+pub use cloud::Boxes;
 pub use error::GeometryError;
 pub use geometry::{box_geometry, Geometry, PairGeometry};
 pub use material::{Material, MaterialError};

@@ -27,8 +27,8 @@
 //! | `/indenter/load` | (1, 3) f64 | N | (L, F, lateral) = (force_z, −force_x, force_y) |
 //! | `/indenter/topology` | (1, 1) u64 | 1 | 0 |
 //!
-//! The `indenter` group is written for scratch runs only; the snapshots of a general scene
-//! ([`crate::general_run`], [`Shot`] without an indenter) have the particles alone, and
+//! The `indenter` group is written for scratch recipes only; the snapshots of a general
+//! scene ([`Shot`] without an indenter) have the particles alone, and
 //! their sidecar lists only the `particles` collection.
 //!
 //! Every slot is written, deleted particles included (`active` = 0), so that arrays keep
@@ -43,7 +43,6 @@
 use std::path::{Path, PathBuf};
 
 use crate::h5;
-use crate::scratch::ScratchRun;
 use crate::solver::Simulation;
 
 /// File name of the XDMF sidecar of a series.
@@ -72,7 +71,7 @@ pub struct Series {
 }
 
 impl Series {
-    /// An empty series in `dir` (nothing is written until [`Series::write`]).
+    /// An empty series in `dir` (nothing is written until [`Series::write_shot`]).
     pub fn new(dir: &Path) -> Self {
         Series {
             dir: dir.to_path_buf(),
@@ -81,15 +80,9 @@ impl Series {
         }
     }
 
-    /// Write the run's current state as the next snapshot `particles_NNNN.h5`, then rewrite
-    /// the sidecar. A state already written last (same step) is not written again. Returns
-    /// the snapshot's path.
-    pub fn write(&mut self, run: &ScratchRun, case_text: &str) -> std::io::Result<PathBuf> {
-        self.write_shot(&Shot::of_scratch(run), case_text)
-    }
-
-    /// [`Series::write`] for any run: the snapshot shows `shot`. A series whose shots have
-    /// no indenter lists only the particles in its sidecar.
+    /// Write `shot` as the next snapshot `particles_NNNN.h5`, then rewrite the sidecar. A
+    /// state already written last (same step) is not written again. A series whose shots
+    /// have no indenter lists only the particles in its sidecar. Returns the snapshot's path.
     pub fn write_shot(&mut self, shot: &Shot, case_text: &str) -> std::io::Result<PathBuf> {
         let sim = shot.sim;
         if let Some(last) = self.entries.last() {
@@ -228,30 +221,6 @@ pub struct IndenterShot {
     pub force: [f64; 3],
     /// (L, F, lateral) in N.
     pub load: [f64; 3],
-}
-
-impl<'a> Shot<'a> {
-    /// The scratch run's state with its indenter.
-    pub fn of_scratch(run: &'a ScratchRun) -> Self {
-        let s = run.sphere();
-        let (l, t, lat) = run.loads();
-        Shot {
-            sim: &run.sim,
-            title: &run.case.title,
-            indenter: Some(IndenterShot {
-                centre: s.centre,
-                radius: s.radius,
-                velocity: s.velocity,
-                force: run.indenter_force(),
-                load: [l, t, lat],
-            }),
-        }
-    }
-}
-
-/// Write one snapshot of the run to `path` (atomically; see the module documentation).
-pub fn write_snapshot(path: &Path, run: &ScratchRun, case_text: &str) -> std::io::Result<()> {
-    write_shot(path, &Shot::of_scratch(run), case_text)
 }
 
 /// Write one snapshot showing `shot` to `path` (atomically); without an indenter the file

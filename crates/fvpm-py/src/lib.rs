@@ -101,8 +101,6 @@ pub(crate) enum BindingError {
     Case(CaseError),
     /// A value given to a binding (not a case key) is unusable: the message says why.
     Value(String),
-    /// The scene of a valid case could not be built (`ScratchRun::new`).
-    Setup { file: String, message: String },
     /// The solver stopped (an instability during a step); `context` says where it stays.
     Solver {
         source: SolverError,
@@ -152,7 +150,6 @@ impl From<BindingError> for PyErr {
                     | CaseError::Invalid { .. }),
                 ) => input(e.to_string()),
                 BindingError::Value(msg) => input(msg),
-                BindingError::Setup { file, message } => input(format!("{file}: {message}")),
                 // Exhaustive on purpose: a new solver error must be classified here.
                 BindingError::Solver { source, context } => {
                     let msg = format!("{source}{context}");

@@ -1,9 +1,9 @@
-//! `fvpm.Simulation`: a scratch run of `fvpm-core` (`scratch::ScratchRun`) driven from Python.
+//! `fvpm.Simulation`: a run of `fvpm-core` (`run::Run`) of any case, driven from Python.
 //!
 //! The binding mirrors what the CLI (`fvpm-cli`) does with the same core calls and adds no
-//! physics: `case::load`/`case::parse` read the case, `ScratchRun::new` builds the scene,
-//! `ScratchRun::step` advances it, and `io::*` write the results exactly as the CLI's
-//! `write_results` does.
+//! physics: `recipe::load_any`/`recipe::parse_any` read the case (a scratch recipe or a
+//! general scene), `Run::new` builds it, `Run::step_toward` advances it, and
+//! `run::write_results` writes the results exactly as the CLI's final outputs.
 //!
 //! Threads: the object is `Send + Sync` plain data (no `unsendable`). `step` and `run` hold
 //! the object's mutable borrow while they release the GIL, in chunks of at most
@@ -30,12 +30,11 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fvpm_core::case::{self, Case};
-use fvpm_core::checkpoint::{self, CheckpointError};
 use fvpm_core::contact::{Motion, Sphere, Tool};
-use fvpm_core::io;
-use fvpm_core::output::{next_due, RunOutputs};
-use fvpm_core::scratch::ScratchRun;
+use fvpm_core::recipe::{self, ParsedCase};
+use fvpm_core::run::checkpoint::{self, CheckpointError};
+use fvpm_core::run::probes::{next_due, tool_position};
+use fvpm_core::run::{reached, write_results, Outputs, Run, RunError};
 use fvpm_core::snapshot::{self, Series};
 use fvpm_core::solver::SolverError;
 use std::sync::Mutex;
@@ -176,12 +175,8 @@ enum Goal {
     Until(f64),
 }
 
-fn reached(time: f64, until: f64) -> bool {
-    time >= until - 1e-12 * until.abs()
-}
-
 /// Runs one chunk without the GIL: returns the steps taken and whether the goal is reached.
-fn chunk(run: &mut ScratchRun, goal: Goal, taken: u64) -> (u64, Result<bool, SolverError>) {
+fn chunk(run: &mut Run, goal: Goal, taken: u64) -> (u64, Result<bool, SolverError>) {
     let t0 = Instant::now();
     let mut k = 0;
     loop {
@@ -195,31 +190,37 @@ fn chunk(run: &mut ScratchRun, goal: Goal, taken: u64) -> (u64, Result<bool, Sol
         if k >= CHUNK_STEPS || (k > 0 && t0.elapsed().as_secs_f64() >= CHUNK_SECONDS) {
             return (k, Ok(false));
         }
-        if let Goal::Until(t) = goal {
-            let remaining = t - run.sim.time;
-            if run.sim.dt > remaining {
-                run.sim.dt = remaining;
-            }
-        }
-        let (step_before, forces_before) = (run.sim.step, run.sim.tool_forces.clone());
-        if let Err(e) = run.step() {
-            // `Simulation::step` restores the particles, time, dt and tools of the last good
-            // step but (as of this writing) not its step counter nor the tool forces: put
-            // those back too so that the state is that of the last good step. No-ops once
-            // the core restores them itself.
-            run.sim.step = step_before;
-            run.sim.tool_forces = forces_before;
+        let target = match goal {
+            Goal::Until(t) => t,
+            Goal::Steps(_) => run.end_time(),
+        };
+        // on an instability the run stays at its last good step
+        if let Err(e) = run.step_toward(target) {
             return (k, Err(e));
         }
         k += 1;
     }
 }
 
-fn sphere_mut(run: &mut ScratchRun) -> Result<&mut Sphere, BindingError> {
-    match run.sim.tools.first_mut() {
+/// The tool that is the indenter: the scratch recipe's, else the first sphere.
+fn indenter_index(run: &Run) -> Result<usize, BindingError> {
+    run.indenter_loads()
+        .map(|t| t.tool)
+        .or_else(|| {
+            run.sim
+                .tools
+                .iter()
+                .position(|t| matches!(t, Tool::Sphere(_)))
+        })
+        .ok_or_else(|| BindingError::Value("this case has no sphere tool (no indenter)".into()))
+}
+
+fn sphere_mut(run: &mut Run) -> Result<&mut Sphere, BindingError> {
+    let k = indenter_index(run)?;
+    match run.sim.tools.get_mut(k) {
         Some(Tool::Sphere(s)) => Ok(s),
         _ => Err(BindingError::Internal(
-            "internal error: the scratch run has no spherical indenter".into(),
+            "internal error: the indenter is not a sphere".into(),
         )),
     }
 }
@@ -260,15 +261,16 @@ fn read_only<'py, T>(arr: Bound<'py, T>) -> Result<Bound<'py, T>, BindingError> 
     Ok(arr)
 }
 
-/// A scratch simulation (rigid sphere in an elasto-plastic specimen) of fvpm-core.
+/// A simulation of fvpm-core: a scratch recipe (rigid sphere in an elasto-plastic
+/// specimen) or a general scene.
 ///
 /// Build it with `Simulation.from_toml(path, overrides)` or `Simulation(case_dict)`, advance
 /// it with `step(n)` or `run(until)`, read the state through properties (read-only numpy
-/// copies), steer the indenter with `set_indenter`, and write the CLI's outputs with
-/// `save(dir)`.
+/// views), the tools through `tools` and the records through `forces()` and `history()`,
+/// steer the indenter with `set_indenter`, and write the CLI's outputs with `save(dir)`.
 #[pyclass(module = "fvpm", name = "Simulation")]
 pub(crate) struct PySimulation {
-    run: ScratchRun,
+    run: Run,
     /// Where the case came from (file path or "<dict>"), for messages.
     source: String,
     /// The effective case text (after overrides).
@@ -315,7 +317,7 @@ impl Field {
     }
 
     /// Write the current values of this field into `out` (N × columns, row-major).
-    fn fill(self, run: &ScratchRun, out: &mut [f64]) {
+    fn fill(self, run: &Run, out: &mut [f64]) {
         let p = &run.sim.particles;
         match self {
             Field::Positions => out.copy_from_slice(p.x.as_flattened()),
@@ -348,7 +350,7 @@ struct Views {
 
 impl Views {
     /// Refill every allocated buffer from the run's state (with the GIL held).
-    fn refresh(&mut self, run: &ScratchRun) {
+    fn refresh(&mut self, run: &Run) {
         for (k, f) in FIELDS.iter().enumerate() {
             if let Some(buf) = self.floats[k].as_deref_mut() {
                 f.fill(run, buf);
@@ -396,24 +398,16 @@ fn float_view<'py>(
 }
 
 impl PySimulation {
-    fn build(
-        py: Python<'_>,
-        case: Case,
-        source: String,
-        text: String,
-    ) -> Result<Self, BindingError> {
+    fn build(py: Python<'_>, case: ParsedCase, source: String) -> Result<Self, BindingError> {
         let t0 = Instant::now();
         let run = py
-            .detach(|| catch_unwind(AssertUnwindSafe(|| ScratchRun::new(&case))))
+            .detach(|| catch_unwind(AssertUnwindSafe(|| Run::new(case, &source))))
             .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
-            .map_err(|e| BindingError::Setup {
-                file: source.clone(),
-                message: e.to_string(),
-            })?;
+            .map_err(run_error)?;
         Ok(PySimulation {
+            text: run.text.clone(),
             run,
             source,
-            text,
             wall: t0.elapsed().as_secs_f64(),
             error: None,
             broken: None,
@@ -481,9 +475,14 @@ impl PySimulation {
             py.check_signals()?;
         }
     }
+}
 
-    fn sphere(&self) -> &Sphere {
-        self.run.sphere()
+/// A run that cannot be built: a bad case, or a scene the specimen builder or the solver
+/// rejects.
+fn run_error(e: RunError) -> BindingError {
+    match e {
+        RunError::Case(e) => BindingError::Case(e),
+        other => BindingError::Value(other.to_string()),
     }
 }
 
@@ -515,11 +514,12 @@ impl PySimulation {
             .map_err(|e| BindingError::Value(format!("case: cannot write as TOML: {e}")))?;
         let items = override_items(overrides)?;
         let source = "<dict>".to_string();
-        let (case, text) = case::parse(&text, &source, &items).map_err(BindingError::Case)?;
-        Self::build(py, case, source, text)
+        let case = recipe::parse_any(&text, &source, &items).map_err(BindingError::Case)?;
+        Self::build(py, case, source)
     }
 
-    /// Build a simulation from a case file, e.g. cases/scratch.toml.
+    /// Build a simulation from a case file of either kind, e.g. cases/scratch.toml or
+    /// cases/validation/wave_speed.toml.
     ///
     /// Args:
     ///     path: the case file (str or os.PathLike).
@@ -537,13 +537,8 @@ impl PySimulation {
         overrides: Option<&Bound<'_, PyAny>>,
     ) -> Result<Self, BindingError> {
         let items = override_items(overrides)?;
-        let loaded = case::load(&path, &items).map_err(BindingError::Case)?;
-        Self::build(
-            py,
-            loaded.case,
-            loaded.file.display().to_string(),
-            loaded.text,
-        )
+        let loaded = recipe::load_any(&path, &items).map_err(BindingError::Case)?;
+        Self::build(py, loaded.case, loaded.file.display().to_string())
     }
 
     /// Advance by exactly `n` steps (also past `end_time`; a step that would cross
@@ -597,13 +592,14 @@ impl PySimulation {
         self.run.sim.step
     }
 
-    /// True once the slide is complete (time >= end_time).
+    /// True once the end time is reached (a scratch recipe: the slide is complete).
     #[getter]
     fn finished(&self) -> bool {
         self.run.finished()
     }
 
-    /// Simulated end time of the case (s): descent, dwell and slide.
+    /// Simulated end time of the case (s): a general scene's `end_time`, a scratch recipe's
+    /// descent, dwell and slide.
     #[getter]
     fn end_time(&self) -> f64 {
         self.run.end_time()
@@ -716,17 +712,103 @@ impl PySimulation {
     /// The indenter now: a snapshot (an `Indenter`) of its centre, velocity, the force of
     /// the specimen on it at the last step and the loads (L, F, lateral).
     #[getter]
-    fn indenter(&self) -> PyIndenter {
-        let s = self.sphere();
-        let (l, f, lat) = self.run.loads();
-        PyIndenter {
+    ///
+    /// Raises:
+    ///     FvpmInputError (a ValueError): the case has no sphere tool.
+    fn indenter(&self) -> Result<PyIndenter, BindingError> {
+        let k = indenter_index(&self.run)?;
+        let Some(Tool::Sphere(s)) = self.run.sim.tools.get(k) else {
+            return Err(BindingError::Internal(
+                "the indenter is not a sphere".into(),
+            ));
+        };
+        let probe = self.run.probes.tool_loads.iter().find(|t| t.tool == k);
+        let force = match probe {
+            Some(t) => t.force(&self.run.sim),
+            None => self.run.sim.tool_forces[k],
+        };
+        Ok(PyIndenter {
             position: s.centre,
             velocity: s.velocity,
-            force: self.run.indenter_force(),
-            load: (l, f, lat),
+            force,
+            load: (force[2], -force[0], force[1]),
             radius: s.radius,
             motion: motion_name(&s.motion),
+        })
+    }
+
+    /// The rigid tools now, one dict each: "shape" ("sphere" or "plane"), "position" (a
+    /// sphere's centre, a plane's point; m), "velocity" (m/s), "force" (of the particles on
+    /// the tool at the last step, N), "motion" ("fixed", "constant", "path" or "manual"),
+    /// and "radius" (m) of a sphere or "normal" of a plane.
+    #[getter]
+    fn tools<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let list = PyList::empty(py);
+        for (k, t) in self.run.sim.tools.iter().enumerate() {
+            let d = PyDict::new(py);
+            let (shape, velocity, motion) = match t {
+                Tool::Sphere(s) => {
+                    d.set_item("radius", s.radius)?;
+                    ("sphere", s.velocity, &s.motion)
+                }
+                Tool::Plane(p) => {
+                    d.set_item("normal", tuple3(p.normal))?;
+                    ("plane", p.velocity, &p.motion)
+                }
+            };
+            d.set_item("shape", shape)?;
+            d.set_item("position", tuple3(tool_position(t)))?;
+            d.set_item("velocity", tuple3(velocity))?;
+            d.set_item("force", tuple3(self.run.sim.tool_forces[k]))?;
+            d.set_item("motion", motion_name(motion))?;
+            list.append(d)?;
         }
+        Ok(list)
+    }
+
+    /// The recorded history of a general scene (at its output.interval, as in
+    /// history.csv), as a dict of float64 arrays of one value per row: t_s, step, dt_s,
+    /// kinetic_J, elastic_J, plastic_work_J, dissipated_J, external_work_J, removed_J,
+    /// balance_error, px/py/pz_kg_m_s, deleted, and tool{k}_fx/fy/fz_N per tool. Empty for a
+    /// scratch recipe, which records the indenter's loads instead (`forces()`).
+    fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let Some(h) = &self.run.probes.history else {
+            return Ok(d);
+        };
+        let mut names: Vec<String> = [
+            "t_s",
+            "step",
+            "dt_s",
+            "kinetic_J",
+            "elastic_J",
+            "plastic_work_J",
+            "dissipated_J",
+            "external_work_J",
+            "removed_J",
+            "balance_error",
+            "px_kg_m_s",
+            "py_kg_m_s",
+            "pz_kg_m_s",
+            "deleted",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for k in 0..self.run.sim.tools.len() {
+            for c in ["fx", "fy", "fz"] {
+                names.push(format!("tool{k}_{c}_N"));
+            }
+        }
+        let rows: Vec<Vec<f64>> = h.rows.iter().map(|r| r.row()).collect();
+        for (c, name) in names.iter().enumerate() {
+            let col: Vec<f64> = rows
+                .iter()
+                .map(|r| r.get(c).copied().unwrap_or(f64::NAN))
+                .collect();
+            d.set_item(name, col.into_pyarray(py))?;
+        }
+        Ok(d)
     }
 
     /// Script the indenter: switch it to manual motion and set its centre (m) and/or
@@ -781,34 +863,28 @@ impl PySimulation {
         Ok(d)
     }
 
-    /// The recorded force rows (at the case's output.force_interval, as in forces.csv),
-    /// shape (M, 7), float64: t (s), indenter centre x, y, z (m), L, F, lateral (N).
+    /// The recorded force rows of the indenter (a scratch recipe: at its
+    /// output.force_interval, as in forces.csv; a general scene: the first tool's, at its
+    /// output.interval), shape (M, 7), float64: t (s), tool position x, y, z (m), L, F,
+    /// lateral (N). Shape (0, 7) for a case without tools.
     fn forces<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>, BindingError> {
         let rows: Vec<[f64; 7]> = self
             .run
-            .records
-            .iter()
-            .map(|r| {
-                [
-                    r.t_s,
-                    r.x_m,
-                    r.y_m,
-                    r.z_m,
-                    r.normal_n,
-                    r.tangential_n,
-                    r.lateral_n,
-                ]
-            })
-            .collect();
+            .probes
+            .tool_loads
+            .first()
+            .map(|t| t.rows.iter().map(|r| r.row()).collect())
+            .unwrap_or_default();
         let flat: Vec<f64> = rows.iter().flatten().copied().collect();
         let arr = Array2::from_shape_vec((rows.len(), 7), flat)
             .map_err(|e| BindingError::Internal(format!("cannot shape the force rows: {e}")))?;
         Ok(arr.into_pyarray(py))
     }
 
-    /// Write the CLI's result files into `dir` (created if needed): forces.csv,
-    /// summary.json, topography.csv, profile.csv, topography.png, case.toml (the effective
-    /// case) and the current state as an HDF5 snapshot particles_0000.h5 with its XDMF
+    /// Write the CLI's result files into `dir` (created if needed): case.toml (the
+    /// effective case), summary.json, a scratch recipe's forces.csv, topography.csv,
+    /// profile.csv and topography.png, a general scene's history.csv and forces_tool{k}.csv,
+    /// and the current state as an HDF5 snapshot particles_0000.h5 with its XDMF
     /// sidecar particles.xdmf. Returns the summary as a dict (NaN as None).
     ///
     /// Raises:
@@ -816,13 +892,9 @@ impl PySimulation {
     fn save<'py>(&self, py: Python<'py>, dir: PathBuf) -> Result<Bound<'py, PyAny>, BindingError> {
         self.usable()?;
         let run = &self.run;
-        let (wall, error, text) = (self.wall, self.error.clone(), self.text.as_str());
+        let (wall, error) = (self.wall, self.error.clone());
         let json = py
-            .detach(|| {
-                catch_unwind(AssertUnwindSafe(|| {
-                    write_results(&dir, run, text, wall, error)
-                }))
-            })
+            .detach(|| catch_unwind(AssertUnwindSafe(|| save_results(&dir, run, wall, error))))
             .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))??;
         Ok(py.import("json")?.call_method1("loads", (json,))?)
     }
@@ -839,7 +911,7 @@ impl PySimulation {
         let (run, text) = (&self.run, self.text.as_str());
         py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
-                snapshot::write_snapshot(&path, run, text)
+                snapshot::write_shot(&path, &run.shot(), text)
             }))
         })
         .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
@@ -859,10 +931,10 @@ impl PySimulation {
     fn save_checkpoint(&self, py: Python<'_>, path: PathBuf) -> Result<(), BindingError> {
         self.usable()?;
         let run = &self.run;
-        let o = &run.case.output;
+        let o = &run.output;
         let next = |interval: f64| next_due(run.sim.time, interval);
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let outputs = RunOutputs {
+        let outputs = Outputs {
             dir: dir.clone(),
             case_text: self.text.clone(),
             series: Series::new(&dir),
@@ -903,7 +975,7 @@ impl PySimulation {
             .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?;
         let resumed = match read {
             Ok(r) => r,
-            Err(CheckpointError::Case(e)) => return Err(BindingError::Case(e)),
+            Err(CheckpointError::Case(e)) => return Err(run_error(e)),
             Err(e) => return Err(BindingError::Value(e.to_string())),
         };
         Ok(PySimulation {
@@ -929,21 +1001,20 @@ impl PySimulation {
     }
 }
 
-/// Write the run's results with the core's [`io::write_results`] (plus case.toml);
-/// returns summary.json's text.
-fn write_results(
+/// Write the run's results with the core's [`write_results`] (a new series of one
+/// snapshot in `dir`); returns summary.json's text.
+fn save_results(
     dir: &Path,
-    run: &ScratchRun,
-    case_text: &str,
+    run: &Run,
     wall: f64,
     error: Option<String>,
 ) -> Result<String, BindingError> {
-    let summary = io::write_results(dir, run, case_text, wall, error, None).map_err(|source| {
-        BindingError::Io {
+    let mut series = Series::new(dir);
+    let summary =
+        write_results(dir, run, wall, error, &mut series).map_err(|source| BindingError::Io {
             path: dir.to_path_buf(),
             source,
-        }
-    })?;
+        })?;
     serde_json::to_string_pretty(&summary)
         .map_err(|e| BindingError::Internal(format!("cannot write summary.json: {e}")))
 }
@@ -1000,7 +1071,8 @@ impl PyIndenter {
         self.radius
     }
 
-    /// "path" (the case's descent and slide) or "manual" (after `set_indenter`).
+    /// "path" (the case's descent and slide), "manual" (after `set_indenter`), "fixed" or
+    /// "constant" (a general scene's tool at rest or at a constant velocity).
     #[getter]
     fn motion(&self) -> &'static str {
         self.motion

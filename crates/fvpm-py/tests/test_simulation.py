@@ -614,3 +614,35 @@ def test_ctrl_c_interrupts_run() -> None:
     # the state is that of a completed step: it carries on
     sim.step()
     assert sim.steps == steps + 1 and sim.time > t
+
+
+WAVE = CASE.parent / "validation" / "wave_speed.toml"
+
+
+def test_a_general_scene_steps_with_its_history() -> None:
+    sim = fvpm.Simulation.from_toml(WAVE, {"end_time": 2e-7, "output.interval": 0.0})
+    assert sim.particle_count == 720
+    assert sim.tools == []
+    before = sim.positions.copy()
+    sim.step(3)
+    assert sim.steps == 3 and sim.time > 0.0
+    assert not np.array_equal(sim.positions, before)
+    h = sim.history()
+    # the t = 0 row and one per step (output.interval = 0 records every step)
+    assert list(h["step"]) == [0.0, 1.0, 2.0, 3.0]
+    assert h["t_s"][-1] == sim.time
+    assert h["kinetic_J"][-1] == sim.energies()["kinetic"]
+    assert sim.forces().shape == (0, 7)
+    with pytest.raises(fvpm.FvpmInputError, match="no sphere tool"):
+        _ = sim.indenter
+    assert sim.run() > 0
+    assert sim.finished and math.isclose(sim.time, 2e-7, rel_tol=1e-12)
+
+
+def test_a_scratch_recipe_has_its_indenter_as_a_tool() -> None:
+    sim = fvpm.Simulation.from_toml(CASE, COARSE)
+    (tool,) = sim.tools
+    assert tool["shape"] == "sphere" and tool["motion"] == "path"
+    assert tool["position"] == sim.indenter.position
+    assert tool["radius"] == sim.indenter.radius
+    assert sim.history() == {}

@@ -303,9 +303,25 @@ impl Simulation {
                 self.tools.len()
             )));
         }
-        for t in &s.tools {
+        for (k, (t, mine)) in s.tools.iter().zip(&self.tools).enumerate() {
             t.validate().map_err(SolverError::BadSetup)?;
+            if std::mem::discriminant(t) != std::mem::discriminant(mine) {
+                return Err(SolverError::BadSetup(format!(
+                    "state: tool {k} is not of the setup's shape"
+                )));
+            }
         }
+        if let Some(&(i, k)) = s
+            .on_plane
+            .iter()
+            .find(|&&(i, k)| i as usize >= n || k as usize >= s.planes.len())
+        {
+            return Err(SolverError::BadSetup(format!(
+                "state holds particle {i} on plane {k}, the setup has {n} particles and {} planes",
+                s.planes.len()
+            )));
+        }
+
         let nmat = self.materials.len();
         if let Some(i) = p.material.iter().position(|&k| k as usize >= nmat) {
             return Err(SolverError::BadSetup(format!(
@@ -351,16 +367,6 @@ impl Simulation {
         self.ghosts.plane = s.ghost_plane;
         self.h_build = s.h_build;
         self.h_build3 = s.h_build_axes;
-        if let Some(&(i, k)) = s
-            .on_plane
-            .iter()
-            .find(|&&(i, k)| i as usize >= n || k as usize >= self.planes.len())
-        {
-            return Err(SolverError::BadSetup(format!(
-                "state holds particle {i} on plane {k}, the setup has {n} particles and {} planes",
-                self.planes.len()
-            )));
-        }
         self.on_plane = s.on_plane;
         self.on_plane.sort_unstable();
         self.h0 = s.h0;

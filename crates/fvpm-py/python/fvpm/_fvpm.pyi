@@ -108,12 +108,14 @@ class Indenter:
 
 @final
 class Simulation:
-    """A scratch simulation (rigid sphere in an elasto-plastic specimen) of fvpm-core.
+    """A simulation of fvpm-core: a scratch recipe (rigid sphere in an elasto-plastic
+    specimen) or a general scene (``scene = "general"``).
 
     Build it with :meth:`from_toml` or ``Simulation(case_dict)``, advance it with
     :meth:`step` or :meth:`run` (the GIL is released; Ctrl-C raises KeyboardInterrupt
-    between chunks of steps), read its state through the properties, steer the indenter
-    with :meth:`set_indenter`, and write the CLI's outputs with :meth:`save`.
+    between chunks of steps), read its state through the properties, its tools through
+    :attr:`tools` and its records through :meth:`forces` and :meth:`history`, steer the
+    indenter with :meth:`set_indenter`, and write the CLI's outputs with :meth:`save`.
 
     Array properties are read-only numpy views of buffers owned by the Simulation (N
     slots: deleted particles keep theirs, with ``active`` False). Reading one copies
@@ -135,7 +137,8 @@ class Simulation:
     def from_toml(
         path: str | os.PathLike[str], overrides: Mapping[str, Any] | None = None
     ) -> Simulation:
-        """Build from a case file, with ``{"key.path": value}`` overrides (like ``--set``).
+        """Build from a case file of either kind, with ``{"key.path": value}`` overrides
+        (like ``--set``).
 
         Raises:
             FvpmInputError: (a ValueError) the core's message: file, line/column, key.
@@ -167,7 +170,7 @@ class Simulation:
         """True once time >= end_time."""
     @property
     def end_time(self) -> float:
-        """End of the case's descent, dwell and slide (s)."""
+        """A general scene's end_time, a scratch recipe's end of descent, dwell and slide (s)."""
     @property
     def particle_count(self) -> int:
         """Number of particle slots N (deleted particles included)."""
@@ -206,7 +209,15 @@ class Simulation:
         """Stable particle identifiers, shape (N,), uint64, read-only view."""
     @property
     def indenter(self) -> Indenter:
-        """A snapshot of the indenter now."""
+        """A snapshot of the indenter now (the first sphere tool).
+
+        Raises:
+            FvpmInputError: the case has no sphere tool.
+        """
+    @property
+    def tools(self) -> list[dict[str, Any]]:
+        """The rigid tools now: shape, position (m), velocity (m/s), force (N), motion,
+        and radius (sphere) or normal (plane)."""
     def set_indenter(
         self,
         *,
@@ -222,7 +233,11 @@ class Simulation:
         """Energy books (J): kinetic, elastic, plastic_work, dissipated, external_work,
         removed, initial, scale, balance, relative_error."""
     def forces(self) -> npt.NDArray[np.float64]:
-        """Recorded force rows, shape (M, 7): t, x, y, z, L, F, lateral (SI)."""
+        """Recorded force rows of the first tool, shape (M, 7): t, x, y, z, L, F, lateral
+        (SI); (0, 7) without tools."""
+    def history(self) -> dict[str, npt.NDArray[np.float64]]:
+        """A general scene's history (as history.csv), one float64 array per column;
+        empty for a scratch recipe."""
     def save(self, dir: str | os.PathLike[str]) -> dict[str, Any]:
         """Write forces.csv, summary.json, topography.csv, profile.csv, topography.png,
         case.toml and the state as particles_0000.h5 + particles.xdmf into dir (created);

@@ -1,5 +1,5 @@
-//! Checkpoints: everything a scratch run needs to continue bit for bit, in one HDF5 file
-//! (format `fvpm checkpoint`, version 1; every float is stored as f64, so nothing is
+//! Checkpoints: everything a run of any case needs to continue bit for bit, in one HDF5
+//! file (format `fvpm checkpoint`, version 5; every float is stored as f64, so nothing is
 //! rounded). Written atomically (temporary file, then rename): a kill at any moment leaves
 //! the previous checkpoint whole.
 //!
@@ -19,26 +19,35 @@
 //!   dissipated, external_work, removed, initial, scale), `removed` (6: mass, momentum x y
 //!   z, energy, count); attributes `time`, `step`, `dt`, `neighbour_builds` and `tools` (the
 //!   rigid tools and their motion as JSON, floats in shortest round-trip form).
-//! * `/scratch`: the driver's `records` (M, 7: t, x, y, z, L, F, lateral) and attributes
-//!   `next_record`, `initial_level`, `max_penetration`.
-//! * `/outputs`: the schedule ([`RunOutputs`]): attributes `next_snapshot`,
-//!   `next_checkpoint`; datasets `snapshot_time`, `snapshot_step`, `snapshot_particles` and
-//!   the attribute `snapshot_files` (names, one per line).
+//! * `/solver` also holds the held-velocity groups (`groups_mask` (G, 3) u8,
+//!   `groups_velocity` (G, 3)), so that the first step after a resume does not book a
+//!   change of their velocity as work.
+//! * `/probes`: the run's [`Probes`] as JSON in the attribute `probes` (intervals, next
+//!   times, tools, files), their rows as datasets: `history` (M, 14 + 3 tools, the columns
+//!   of [`HistoryRecord::row`]) and `tool_loads_{k}` (M, 7: t, x, y, z, L, F, lateral);
+//!   attribute `initial_level` (m) for a scratch recipe.
+//! * `/outputs`: the schedule ([`Outputs`]): attributes `next_snapshot`,
+//!   `next_checkpoint`, `indenter` (the snapshots have an indenter group); datasets
+//!   `snapshot_time`, `snapshot_step`, `snapshot_particles` and the attribute
+//!   `snapshot_files` (names, one per line).
+//!
+//! The case text is that of the recipe or scene as given; reading builds its run again
+//! and then puts the state back, after checking all of it against the rebuilt run.
 
 use std::path::Path;
 
 use thiserror::Error;
 
-use crate::case::{self, CaseError};
+use super::probes::{ForceRecord, HistoryRecord, Probes};
+use super::schedule::Outputs;
+use super::{Run, RunError};
 use crate::h5;
-use crate::output::RunOutputs;
-use crate::scratch::{DriverState, ForceRecord, ScratchError, ScratchRun};
 use crate::snapshot::{Series, SeriesEntry};
 use crate::solver::state::SolverState;
-use crate::solver::{Energies, Kind, Particles, Removed, SolverError};
+use crate::solver::{Energies, Kind, Particles, Removed, SolverError, VelocityBc};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -46,9 +55,7 @@ pub enum CheckpointError {
     #[error("{0}")]
     Read(String),
     #[error("checkpoint case: {0}")]
-    Case(#[from] CaseError),
-    #[error("checkpoint case: {0}")]
-    Scene(#[from] ScratchError),
+    Case(#[from] RunError),
     #[error("{file}: state does not fit its case: {source}")]
     State {
         file: String,
@@ -85,16 +92,11 @@ fn unflat9(v: &[f64]) -> Vec<[[f64; 3]; 3]> {
 }
 
 /// Write the checkpoint of `run` and its output schedule to `path` (atomically); `wall`
-/// is this session's wall time (s).
-pub fn write(
-    path: &Path,
-    run: &ScratchRun,
-    outputs: &RunOutputs,
-    wall: f64,
-) -> std::io::Result<()> {
+/// is the wall time of this part of the run (s).
+pub fn write(path: &Path, run: &Run, outputs: &Outputs, wall: f64) -> std::io::Result<()> {
     // borrowed, not copied: a checkpoint of a large run does not double its memory
     let s = run.sim.state_ref();
-    let d = run.driver_state();
+    let probes = serde_json::to_string(&run.probes).map_err(std::io::Error::other)?;
     let tools = serde_json::to_string(s.tools).map_err(std::io::Error::other)?;
     let planes = serde_json::to_string(s.planes).map_err(std::io::Error::other)?;
     h5::write_atomic(path, |f| {
@@ -208,30 +210,38 @@ pub fn write(
         h5::put(&g, "removed", &removed, &[6], None)?;
         h5::attr(&g, "removed_count", r.count as u64)?;
 
-        let gs = f.create_group("scratch")?;
-        let rec: Vec<f64> = d
-            .records
-            .iter()
-            .flat_map(|r| {
-                [
-                    r.t_s,
-                    r.x_m,
-                    r.y_m,
-                    r.z_m,
-                    r.normal_n,
-                    r.tangential_n,
-                    r.lateral_n,
-                ]
-            })
-            .collect();
-        h5::put(&gs, "records", &rec, &[d.records.len(), 7], None)?;
-        h5::attr(&gs, "next_record", d.next_record)?;
-        h5::attr(&gs, "initial_level", d.initial_level)?;
-        h5::attr(&gs, "max_penetration", d.max_penetration)?;
+        let groups = run.groups();
+        let mask: Vec<u8> = groups.iter().flat_map(|b| b.mask.map(u8::from)).collect();
+        let gv: Vec<[f64; 3]> = groups.iter().map(|b| b.velocity).collect();
+        h5::put(&g, "groups_mask", &mask, &[groups.len(), 3], None)?;
+        h5::put3(&g, "groups_velocity", &gv, "m/s")?;
+
+        let gp = f.create_group("probes")?;
+        h5::attr_str(&gp, "probes", &probes)?;
+        if let Some(h) = &run.probes.history {
+            let cols = HistoryRecord::columns(run.sim.tools.len());
+            let rows: Vec<f64> = h.rows.iter().flat_map(|r| r.row()).collect();
+            h5::put(&gp, "history", &rows, &[h.rows.len(), cols], None)?;
+        }
+        for (k, t) in run.probes.tool_loads.iter().enumerate() {
+            let rows: Vec<f64> = t.rows.iter().flat_map(|r| r.row()).collect();
+            let name = format!("tool_loads_{k}");
+            h5::put(
+                &gp,
+                &name,
+                &rows,
+                &[t.rows.len(), ForceRecord::COLUMNS],
+                None,
+            )?;
+        }
+        if let Some(sc) = &run.scratch {
+            h5::attr(&gp, "initial_level", sc.initial_level)?;
+        }
 
         let go = f.create_group("outputs")?;
         h5::attr(&go, "next_snapshot", outputs.next_snapshot)?;
         h5::attr(&go, "next_checkpoint", outputs.next_checkpoint)?;
+        h5::attr(&go, "indenter", u8::from(outputs.series.indenter))?;
         let es = &outputs.series.entries;
         let k = es.len();
         let times: Vec<f64> = es.iter().map(|e| e.time).collect();
@@ -248,13 +258,13 @@ pub fn write(
 
 /// A run rebuilt from a checkpoint.
 pub struct Resumed {
-    pub run: ScratchRun,
+    pub run: Run,
     /// The schedule as it was at the checkpoint (its folder is the checkpoint's folder).
-    pub outputs: RunOutputs,
+    pub outputs: Outputs,
 }
 
 /// Read a checkpoint, rebuild its case and put the state back. The outputs' folder is the
-/// checkpoint's folder (see [`RunOutputs::relocate`] to write elsewhere), and their
+/// checkpoint's folder (see [`Outputs::relocate`] to write elsewhere), and their
 /// `wall_before` the wall time recorded in the checkpoint.
 pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     let file = path.display().to_string();
@@ -265,6 +275,12 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         return Err(ctx(format!("not an fvpm checkpoint (format `{format}`)")));
     }
     let version: u32 = h5::read_attr(&f, "version").map_err(ctx)?;
+    if version < VERSION {
+        return Err(ctx(format!(
+            "checkpoint version {version} was written by an older fvpm and is not converted; \
+             this fvpm reads version {VERSION}: run the case again from its start"
+        )));
+    }
     if version != VERSION {
         return Err(ctx(format!(
             "checkpoint version {version}; this fvpm reads version {VERSION}"
@@ -272,7 +288,7 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     }
     let text = h5::read_attr_str(&f, "case").map_err(ctx)?;
     let wall: f64 = h5::read_attr(&f, "wall_seconds").map_err(ctx)?;
-    let (case, text) = case::parse(&text, &format!("{file} (case)"), &[])?;
+    let mut run = Run::from_text(&text, &format!("{file} (case)"), &[])?;
 
     let g = f
         .group("solver")
@@ -403,27 +419,46 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         },
     };
 
-    let gs = f
-        .group("scratch")
-        .map_err(|e| ctx(format!("group `scratch`: {e}")))?;
-    let nr = h5::rows(&gs, "records").map_err(ctx)?;
-    let rec = h5::get::<f64>(&gs, "records", &[nr, 7]).map_err(ctx)?;
-    let driver = DriverState {
-        records: rec
-            .chunks_exact(7)
-            .map(|c| ForceRecord {
-                t_s: c[0],
-                x_m: c[1],
-                y_m: c[2],
-                z_m: c[3],
-                normal_n: c[4],
-                tangential_n: c[5],
-                lateral_n: c[6],
-            })
-            .collect(),
-        next_record: h5::read_attr(&gs, "next_record").map_err(ctx)?,
-        initial_level: h5::read_attr(&gs, "initial_level").map_err(ctx)?,
-        max_penetration: h5::read_attr(&gs, "max_penetration").map_err(ctx)?,
+    let ng_rows = h5::rows(&g, "groups_mask").map_err(ctx)?;
+    let groups_mask = h5::get::<u8>(&g, "groups_mask", &[ng_rows, 3]).map_err(ctx)?;
+    let groups_velocity = h5::get3(&g, "groups_velocity", ng_rows).map_err(ctx)?;
+    let groups: Vec<VelocityBc> = groups_mask
+        .chunks_exact(3)
+        .zip(groups_velocity)
+        .map(|(m, velocity)| VelocityBc {
+            mask: [m[0] != 0, m[1] != 0, m[2] != 0],
+            velocity,
+        })
+        .collect();
+
+    let gp = f
+        .group("probes")
+        .map_err(|e| ctx(format!("group `probes`: {e}")))?;
+    let probes_json = h5::read_attr_str(&gp, "probes").map_err(ctx)?;
+    let mut probes: Probes =
+        serde_json::from_str(&probes_json).map_err(|e| ctx(format!("attribute `probes`: {e}")))?;
+    let tools = run.sim.tools.len();
+    if let Some(h) = &mut probes.history {
+        let cols = HistoryRecord::columns(tools);
+        let k = h5::rows(&gp, "history").map_err(ctx)?;
+        let rows = h5::get::<f64>(&gp, "history", &[k, cols]).map_err(ctx)?;
+        h.rows = rows
+            .chunks_exact(cols)
+            .map(HistoryRecord::from_row)
+            .collect();
+    }
+    for (k, t) in probes.tool_loads.iter_mut().enumerate() {
+        let name = format!("tool_loads_{k}");
+        let m = h5::rows(&gp, &name).map_err(ctx)?;
+        let rows = h5::get::<f64>(&gp, &name, &[m, ForceRecord::COLUMNS]).map_err(ctx)?;
+        t.rows = rows
+            .chunks_exact(ForceRecord::COLUMNS)
+            .map(ForceRecord::from_row)
+            .collect();
+    }
+    let initial_level = match run.scratch {
+        Some(_) => Some(h5::read_attr::<f64>(&gp, "initial_level").map_err(ctx)?),
+        None => None,
     };
 
     let go = f
@@ -461,9 +496,9 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
                 particles: counts[i] as usize,
             })
             .collect(),
-        indenter: true,
+        indenter: h5::read_attr::<u8>(&go, "indenter").map_err(ctx)? != 0,
     };
-    let outputs = RunOutputs {
+    let outputs = Outputs {
         dir,
         case_text: text,
         series,
@@ -472,13 +507,43 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         wall_before: wall,
     };
 
-    let mut run = ScratchRun::new(&case)?;
+    let misfit = |why: String| CheckpointError::State {
+        file: file.clone(),
+        source: SolverError::BadSetup(why),
+    };
+    // everything is checked before anything is put back
+    if groups.len() != run.sim.groups.len()
+        || groups
+            .iter()
+            .zip(&run.sim.groups)
+            .any(|(a, b)| a.mask != b.mask)
+    {
+        return Err(misfit(format!(
+            "{} held-velocity groups, the case {}",
+            groups.len(),
+            run.sim.groups.len()
+        )));
+    }
+    let shape = |p: &Probes| {
+        (
+            p.history.is_some(),
+            p.tool_loads.iter().map(|t| t.tool).collect::<Vec<_>>(),
+            p.penetration.as_ref().map(|p| p.tool),
+        )
+    };
+    if shape(&probes) != shape(&run.probes) {
+        return Err(misfit("its probes are not those of its case".into()));
+    }
     run.sim
         .restore_state(state)
         .map_err(|source| CheckpointError::State {
             file: file.clone(),
             source,
         })?;
-    run.restore_driver_state(driver);
+    run.sim.groups = groups;
+    run.probes = probes;
+    if let (Some(sc), Some(level)) = (&mut run.scratch, initial_level) {
+        sc.initial_level = level;
+    }
     Ok(Resumed { run, outputs })
 }

@@ -1,0 +1,3 @@
+//! Post-processing that reads a run's particles.
+
+pub mod topography;

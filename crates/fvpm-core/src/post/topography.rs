@@ -1,0 +1,287 @@
+//! The residual topography of a flat specimen after a sphere tool has scratched it, and
+//! the groove metrics of a cross-section. Reads a run's particles only.
+
+use serde::Serialize;
+
+use crate::solver::Simulation;
+
+/// The region over which the surface is sampled.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Window {
+    /// Grid spacing (m).
+    pub resolution: f64,
+    /// x range of the grid (m).
+    pub x0: f64,
+    pub x1: f64,
+    /// The grid spans y in [−half_width, half_width] (m).
+    pub half_width: f64,
+    /// Lowest height searched (m).
+    pub z_min: f64,
+    /// z of the undeformed discrete surface (m).
+    pub surface_z: f64,
+    /// The finest particle spacing (m): sets the bins and the scan step.
+    pub finest_spacing: f64,
+}
+
+/// The top surface as the level set φ = ½ of φ(p) = Σ_i V_i W(|p − x_i|, ℓ_i), with W the
+/// cubic B-spline of support 2ℓ_i normalised to unit integral and ℓ_i the particle size
+/// (m_i/ρ_i)^{1/3}; sampled on a regular (x, y) grid over the scratch.
+pub fn topography(sim: &Simulation, w: &Window) -> Topography {
+    // the half model's mirror plane y = y0
+    let mirror_y = sim.planes.iter().find(|p| p.axis == 1).map(|p| p.position);
+    let res = w.resolution;
+    let (x0, x1, half_w) = (w.x0, w.x1, w.half_width);
+    let nx = ((x1 - x0) / res).ceil() as usize + 1;
+    let ny = (2.0 * half_w / res).ceil() as usize + 1;
+    let p = &sim.particles;
+    let zmin = w.z_min;
+    let ell_of = |i: usize| (p.mass[i] / p.rho[i]).cbrt();
+    let near_scratch = |x: &[f64; 3], reach: f64| {
+        x[2] + reach > zmin && x[0] + reach > x0 && x[0] - reach < x1 && x[1].abs() - reach < half_w
+    };
+    // the kernel sources: the particles, and in the half model their mirror images
+    let mut pos: Vec<[f64; 3]> = Vec::new();
+    let mut ell: Vec<f64> = Vec::new();
+    let mut vol: Vec<f64> = Vec::new();
+    for i in (0..p.len()).filter(|&i| p.active[i]) {
+        let reach = 2.0 * ell_of(i);
+        let mut images = vec![p.x[i]];
+        if let Some(y0) = mirror_y {
+            images.push([p.x[i][0], 2.0 * y0 - p.x[i][1], p.x[i][2]]);
+        }
+        for x in images {
+            if near_scratch(&x, reach) {
+                pos.push(x);
+                ell.push(ell_of(i));
+                vol.push(p.mass[i] / p.rho[i]);
+            }
+        }
+    }
+    let lmax = ell.iter().cloned().fold(0.0, f64::max).max(1e-300);
+    // 2-D bins of the finest kernel reach; every particle is registered in all the bins
+    // its support (radius 2ℓ_i) touches, so a query reads one bin whatever the sizes
+    let cell = 2.0 * w.finest_spacing;
+    let bx0 = x0 - cell;
+    let by0 = -half_w - cell;
+    let nbx = ((x1 - x0) / cell).ceil() as usize + 3;
+    let nby = ((2.0 * half_w) / cell).ceil() as usize + 3;
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbx * nby];
+    for (k, x) in pos.iter().enumerate() {
+        let r = 2.0 * ell[k];
+        let bin = |v: f64, o: f64, nmax: usize| -> usize {
+            (((v - o) / cell).floor().max(0.0) as usize).min(nmax - 1)
+        };
+        let (ax0, ax1) = (bin(x[0] - r, bx0, nbx), bin(x[0] + r, bx0, nbx));
+        let (ay0, ay1) = (bin(x[1] - r, by0, nby), bin(x[1] + r, by0, nby));
+        for by in ay0..=ay1 {
+            for bx in ax0..=ax1 {
+                bins[by * nbx + bx].push(k as u32);
+            }
+        }
+    }
+    let zmax = pos.iter().map(|x| x[2]).fold(w.surface_z, f64::max) + 2.0 * lmax;
+    use rayon::prelude::*;
+    let z: Vec<f64> = (0..nx * ny)
+        .into_par_iter()
+        .map(|q| {
+            let (ix, iy) = (q % nx, q / nx);
+            let (qx, qy) = (x0 + ix as f64 * res, -half_w + iy as f64 * res);
+            let bx = (((qx - bx0) / cell).floor().max(0.0) as usize).min(nbx - 1);
+            let by = (((qy - by0) / cell).floor().max(0.0) as usize).min(nby - 1);
+            let near = &bins[by * nbx + bx];
+            let phi = |z: f64| -> f64 {
+                let mut s = 0.0;
+                for &k in near {
+                    let x = &pos[k as usize];
+                    let d = [x[0] - qx, x[1] - qy, x[2] - z];
+                    let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / ell[k as usize];
+                    s += vol[k as usize] * cubic_spline(r) / ell[k as usize].powi(3);
+                }
+                s
+            };
+            // scan down from above for the topmost crossing, then bisect
+            let step = 0.25 * w.finest_spacing;
+            let mut hi = zmax;
+            let mut lo = hi - step;
+            while lo > zmin && phi(lo) < 0.5 {
+                hi = lo;
+                lo -= step;
+            }
+            if lo <= zmin {
+                return f64::NAN;
+            }
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if phi(mid) >= 0.5 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        })
+        .collect();
+    Topography {
+        x0,
+        y0: -half_w,
+        dx: res,
+        nx,
+        ny,
+        z,
+    }
+}
+
+/// Cubic B-spline kernel of support radius 2 (in units of ℓ), normalised to unit integral
+/// in 3-D: W(r) = (1/π)[1 − 1.5r² + 0.75r³] for r < 1, (1/4π)(2 − r)³ for r < 2.
+fn cubic_spline(r: f64) -> f64 {
+    let c = 1.0 / std::f64::consts::PI;
+    if r < 1.0 {
+        c * (1.0 - 1.5 * r * r + 0.75 * r * r * r)
+    } else if r < 2.0 {
+        0.25 * c * (2.0 - r).powi(3)
+    } else {
+        0.0
+    }
+}
+
+/// Surface heights z(x, y) on a regular grid (m); NaN where no surface was found.
+#[derive(Debug, Clone, Serialize)]
+pub struct Topography {
+    pub x0: f64,
+    pub y0: f64,
+    pub dx: f64,
+    pub nx: usize,
+    pub ny: usize,
+    /// Row-major by y: z[iy * nx + ix].
+    pub z: Vec<f64>,
+}
+
+/// Groove metrics from a cross-section.
+#[derive(Debug, Clone, Copy, Serialize, Default)]
+pub struct Groove {
+    /// Residual depth of the groove below the reference level (m).
+    pub depth_m: f64,
+    /// Width of the groove at the reference level (m).
+    pub width_m: f64,
+    /// Height of the pile-up above the reference level (m), the larger side.
+    pub pileup_m: f64,
+    /// Distance between the two pile-up crests (m).
+    pub crest_distance_m: f64,
+}
+
+impl Topography {
+    /// Median height of the grid: the undeformed level when computed at t = 0.
+    pub fn reference_level(&self) -> f64 {
+        let mut v: Vec<f64> = self.z.iter().cloned().filter(|z| z.is_finite()).collect();
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    }
+
+    /// The cross-section z(y) at the grid column nearest to x.
+    pub fn profile_at(&self, x: f64) -> Vec<(f64, f64)> {
+        let ix = (((x - self.x0) / self.dx).round().max(0.0) as usize).min(self.nx - 1);
+        (0..self.ny)
+            .map(|iy| (self.y0 + iy as f64 * self.dx, self.z[iy * self.nx + ix]))
+            .collect()
+    }
+
+    /// Groove depth, width, pile-up and crest distance of a profile around y = 0.
+    pub fn groove(profile: &[(f64, f64)], level: f64) -> Groove {
+        let valid: Vec<(f64, f64)> = profile
+            .iter()
+            .cloned()
+            .filter(|p| p.1.is_finite())
+            .collect();
+        if valid.is_empty() {
+            return Groove::default();
+        }
+        let (imin, &(ymin, zmin)) = valid
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
+            .unwrap();
+        // width at the reference level: walk outwards from the bottom
+        let cross = |dir: isize| -> f64 {
+            let mut k = imin as isize;
+            while k + dir >= 0 && ((k + dir) as usize) < valid.len() {
+                let (y0, z0) = valid[k as usize];
+                let (y1, z1) = valid[(k + dir) as usize];
+                if z0 < level && z1 >= level {
+                    return y0 + (level - z0) / (z1 - z0) * (y1 - y0);
+                }
+                k += dir;
+            }
+            valid[k as usize].0
+        };
+        let (left, right) = (cross(-1), cross(1));
+        let crest = |pred: &dyn Fn(f64) -> bool| -> (f64, f64) {
+            valid
+                .iter()
+                .filter(|p| pred(p.0))
+                .fold(
+                    (0.0, f64::NEG_INFINITY),
+                    |a, p| if p.1 > a.1 { *p } else { a },
+                )
+        };
+        let cl = crest(&|y| y < ymin);
+        let cr = crest(&|y| y > ymin);
+        Groove {
+            depth_m: level - zmin,
+            width_m: right - left,
+            pileup_m: cl.1.max(cr.1) - level,
+            crest_distance_m: cr.0 - cl.0,
+        }
+    }
+}
+
+/// topography.csv: x_m, y_m, z_m per grid point (z empty where no surface was found).
+pub fn topography_csv(t: &Topography) -> String {
+    let mut s = String::from("x_m,y_m,z_m\n");
+    for iy in 0..t.ny {
+        for ix in 0..t.nx {
+            let z = t.z[iy * t.nx + ix];
+            s.push_str(&format!(
+                "{:.6e},{:.6e},{}\n",
+                t.x0 + ix as f64 * t.dx,
+                t.y0 + iy as f64 * t.dx,
+                if z.is_finite() {
+                    format!("{z:.6e}")
+                } else {
+                    String::new()
+                }
+            ));
+        }
+    }
+    s
+}
+
+/// profile.csv: y_m, z_m.
+pub fn profile_csv(p: &[(f64, f64)]) -> String {
+    let mut s = String::from("y_m,z_m\n");
+    for (y, z) in p {
+        s.push_str(&format!("{y:.6e},{z:.6e}\n"));
+    }
+    s
+}
+
+/// The height map as an 8-bit grey PNG, heights scaled from `lo` (black) to `hi` (white).
+pub fn topography_png(t: &Topography, lo: f64, hi: f64) -> Vec<u8> {
+    let (w, h) = (t.nx, t.ny);
+    let mut raw = Vec::with_capacity((w + 1) * h);
+    for row in (0..h).rev() {
+        raw.push(0u8); // filter: none
+        for ix in 0..w {
+            let z = t.z[row * w + ix];
+            let v = if z.is_finite() && hi > lo {
+                (((z - lo) / (hi - lo)).clamp(0.0, 1.0) * 255.0).round() as u8
+            } else {
+                0
+            };
+            raw.push(v);
+        }
+    }
+    crate::io::png_grey(w as u32, h as u32, &raw)
+}

@@ -1,0 +1,207 @@
+//! summary.json: the numbers of a run (SI units, keys end in their unit). Every run has
+//! the common keys and `tool_loads`; a scratch recipe adds the mid-slide loads and the
+//! groove, a general scene the keys of its earlier layout (`time_s`, `final_record`,
+//! `wall_time_s`, `failure`), which its readers use.
+
+use serde::Serialize;
+
+use super::probes::{ForceRecord, HistoryRecord, ToolLoads};
+use super::Run;
+use crate::post::topography::Groove;
+use crate::solver::Energies;
+
+/// The loads recorded on one tool.
+#[derive(Debug, Clone, Serialize)]
+#[allow(non_snake_case)]
+pub struct ToolLoadSummary {
+    pub tool: usize,
+    pub file: String,
+    pub rows: usize,
+    /// (L, F, lateral) of the last row (N).
+    pub final_load_N: [f64; 3],
+    /// The largest normal load L recorded (N).
+    pub peak_normal_load_N: f64,
+}
+
+impl ToolLoadSummary {
+    fn of(t: &ToolLoads) -> Self {
+        let last = t.rows.last();
+        ToolLoadSummary {
+            tool: t.tool,
+            file: t.file.clone(),
+            rows: t.rows.len(),
+            final_load_N: last.map_or([f64::NAN; 3], |r| [r.normal_n, r.tangential_n, r.lateral_n]),
+            peak_normal_load_N: t.rows.iter().map(|r| r.normal_n).fold(0.0, f64::max),
+        }
+    }
+}
+
+/// A scratch recipe's keys: loads averaged over the middle half of the slide, the groove.
+#[derive(Debug, Clone, Serialize)]
+#[allow(non_snake_case)]
+pub struct ScratchSummary {
+    pub finest_spacing_m: f64,
+    pub depth_m: f64,
+    pub normal_load_mean_N: f64,
+    pub normal_load_std_N: f64,
+    pub tangential_force_mean_N: f64,
+    pub tangential_force_std_N: f64,
+    pub lateral_force_mean_N: f64,
+    pub lateral_force_std_N: f64,
+    pub normal_load_peak_descent_N: f64,
+    pub apparent_friction: f64,
+    pub groove_depth_m: f64,
+    pub groove_width_m: f64,
+    pub pileup_height_m: f64,
+    pub crest_distance_m: f64,
+    pub max_penetration_fraction: f64,
+}
+
+/// A general scene's keys of its earlier layout.
+#[derive(Debug, Clone, Serialize)]
+pub struct GeneralSummary {
+    pub time_s: f64,
+    pub final_record: HistoryRecord,
+    pub wall_time_s: f64,
+    pub failure: Option<String>,
+}
+
+/// Everything a run reports (SI units).
+#[derive(Debug, Clone, Serialize)]
+#[allow(non_snake_case)]
+pub struct Summary {
+    pub title: String,
+    pub particles: usize,
+    pub fixed_particles: usize,
+    pub prescribed_particles: usize,
+    pub steps: u64,
+    pub end_time_s: f64,
+    pub simulated_time_s: f64,
+    pub wall_seconds: f64,
+    pub threads: usize,
+    pub particle_steps_per_second: f64,
+    pub last_dt_s: f64,
+    pub deleted_particles: usize,
+    pub removed_mass_kg: f64,
+    pub energy_balance_error: f64,
+    pub energies_J: Energies,
+    /// Highest temperature of a present particle at the end (K): T_room without heating.
+    pub max_temperature_K: f64,
+    pub neighbour_builds: u64,
+    pub tool_loads: Vec<ToolLoadSummary>,
+    #[serde(flatten)]
+    pub scratch: Option<ScratchSummary>,
+    #[serde(flatten)]
+    pub general: Option<GeneralSummary>,
+    pub finished: bool,
+    pub error: Option<String>,
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+/// The summary of a run; `groove` is a scratch recipe's residual groove.
+pub fn summary(
+    run: &Run,
+    groove: Option<Groove>,
+    wall_seconds: f64,
+    threads: usize,
+    error: Option<String>,
+) -> Summary {
+    let sim = &run.sim;
+    let steps = sim.step;
+    let n = sim.particles.len();
+    let scratch = run.scratch.as_ref().map(|s| {
+        let ind = &s.indenter;
+        let records: &[ForceRecord] = run.indenter_loads().map_or(&[], |t| &t.rows);
+        let t_slide0 = ind.descent_time() + ind.dwell;
+        let t_slide = ind.slide_distance / ind.slide_speed;
+        let (a, b) = (t_slide0 + 0.25 * t_slide, t_slide0 + 0.75 * t_slide);
+        let mid: Vec<&ForceRecord> = records
+            .iter()
+            .filter(|r| r.t_s >= a && r.t_s <= b)
+            .collect();
+        let (ln, ls) = mean_std(&mid.iter().map(|r| r.normal_n).collect::<Vec<_>>());
+        let (tn, ts) = mean_std(&mid.iter().map(|r| r.tangential_n).collect::<Vec<_>>());
+        let (yn, ys) = mean_std(&mid.iter().map(|r| r.lateral_n).collect::<Vec<_>>());
+        let peak = records
+            .iter()
+            .filter(|r| r.t_s <= t_slide0)
+            .map(|r| r.normal_n)
+            .fold(0.0, f64::max);
+        let g = groove.unwrap_or_default();
+        ScratchSummary {
+            finest_spacing_m: s.finest_spacing,
+            depth_m: ind.depth,
+            normal_load_mean_N: ln,
+            normal_load_std_N: ls,
+            tangential_force_mean_N: tn,
+            tangential_force_std_N: ts,
+            lateral_force_mean_N: yn,
+            lateral_force_std_N: ys,
+            normal_load_peak_descent_N: peak,
+            apparent_friction: tn / ln,
+            groove_depth_m: g.depth_m,
+            groove_width_m: g.width_m,
+            pileup_height_m: g.pileup_m,
+            crest_distance_m: g.crest_distance_m,
+            max_penetration_fraction: run
+                .probes
+                .penetration
+                .as_ref()
+                .map_or(0.0, |p| p.fraction()),
+        }
+    });
+    let general = run.scratch.is_none().then(|| GeneralSummary {
+        time_s: sim.time,
+        final_record: HistoryRecord::of(sim),
+        wall_time_s: wall_seconds,
+        failure: error.clone(),
+    });
+    Summary {
+        title: run.title().to_string(),
+        particles: n,
+        fixed_particles: run.fixed_count,
+        prescribed_particles: run.prescribed_count,
+        steps,
+        end_time_s: run.end_time(),
+        simulated_time_s: sim.time,
+        wall_seconds,
+        threads,
+        particle_steps_per_second: if wall_seconds > 0.0 {
+            n as f64 * steps as f64 / wall_seconds
+        } else {
+            0.0
+        },
+        last_dt_s: sim.dt,
+        deleted_particles: sim.removed.count,
+        removed_mass_kg: sim.removed.mass,
+        energy_balance_error: sim.energies.relative_error(),
+        energies_J: sim.energies,
+        max_temperature_K: sim
+            .particles
+            .temperature
+            .iter()
+            .zip(&sim.particles.active)
+            .filter(|(_, &a)| a)
+            .map(|(&t, _)| t)
+            .fold(f64::NAN, f64::max),
+        neighbour_builds: sim.neighbour_builds,
+        tool_loads: run
+            .probes
+            .tool_loads
+            .iter()
+            .map(ToolLoadSummary::of)
+            .collect(),
+        scratch,
+        general,
+        finished: run.finished(),
+        error,
+    }
+}
