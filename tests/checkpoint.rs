@@ -385,3 +385,35 @@ fn restored_equals_captured(half: bool) {
         );
     }
 }
+
+#[test]
+fn a_state_that_does_not_fit_leaves_the_simulation_unchanged() {
+    // a tool of another shape, an on-plane entry naming a plane that does not exist: the
+    // error comes before anything is overwritten
+    let (case, text) = tiny_case_model(true);
+    let mut other = build(&case, &text);
+    steps(&mut other, 12);
+    let mut run = build(&case, &text);
+    steps(&mut run, 5);
+    let before = format!("{:?}", run.sim);
+    let mut plane_tool = other.sim.capture_state();
+    plane_tool.tools[0] = fvpm_core::contact::Tool::Plane(fvpm_core::contact::Plane {
+        point: [0.0; 3],
+        normal: [0.0, 0.0, 1.0],
+        velocity: [0.0; 3],
+        motion: fvpm_core::contact::Motion::Fixed,
+        stiffness: 1.0,
+        damping: 0.1,
+        friction: 0.0,
+    });
+    let mut bad_plane = other.sim.capture_state();
+    bad_plane.on_plane.push((0, 7));
+    for (what, state) in [("tool shape", plane_tool), ("on-plane set", bad_plane)] {
+        assert!(run.sim.restore_state(state).is_err(), "{what} accepted");
+        assert_eq!(
+            format!("{:?}", run.sim),
+            before,
+            "{what}: state overwritten"
+        );
+    }
+}

@@ -411,3 +411,104 @@ fn general_cases_run_and_the_bad_one_exits_2() {
         assert!(!dir.exists(), "a bad case writes nothing");
     }
 }
+
+fn general_args(file: &str, sets: &[&str]) -> Vec<String> {
+    let mut a = vec!["run".to_string(), file.to_string()];
+    for s in sets {
+        a.push("--set".into());
+        a.push(s.to_string());
+    }
+    a
+}
+
+/// summary.json of a general scene without the numbers that depend on the machine.
+fn general_summary_without_timing(dir: &Path) -> serde_json::Value {
+    let mut v = summary_without_timing(dir);
+    assert!(v.as_object_mut().unwrap().remove("wall_time_s").is_some());
+    v
+}
+
+/// Run `args` straight into one folder, resume its last checkpoint (on one thread) into
+/// another, and compare every result file named in `files`, the summary and the snapshots.
+fn resume_matches_the_straight_run(name: &str, args: &[String], files: &[&str]) {
+    let whole = fresh_dir(&format!("{name}-whole"));
+    run_ok(args, &whole, None);
+    let again = fresh_dir(&format!("{name}-again"));
+    resume_ok(&whole.join("checkpoint.h5"), &again, Some(1));
+    for f in files {
+        assert_eq!(read(&whole.join(f)), read(&again.join(f)), "{name}: {f}");
+    }
+    assert_eq!(
+        general_summary_without_timing(&whole),
+        general_summary_without_timing(&again),
+        "{name}: summary.json"
+    );
+    assert!(same_snapshots(&whole, &again) >= 3, "{name}: snapshots");
+}
+
+#[test]
+fn resume_of_the_taylor_case_is_bit_identical() {
+    // the Taylor bar's first 6 µs (~55 steps), checkpoints every 2.5 µs: the last one at
+    // 5 µs is resumed
+    let args = general_args(
+        &validation_case("taylor.toml"),
+        &[
+            "end_time=6e-6",
+            "output.checkpoint_interval=2.5e-6",
+            "output.snapshot_interval=2e-6",
+        ],
+    );
+    resume_matches_the_straight_run("resume-taylor", &args, &["history.csv", "case.toml"]);
+}
+
+/// A cube pressed onto a rigid plane tool (touching its boxes at t = 0) by a held top layer
+/// whose velocity is ramped up.
+const PLANE_CASE: &str = r#"
+scene = "general"
+title = "cube on a plane tool"
+end_time = 1.2e-6
+
+[output]
+interval = 0.0
+snapshot_interval = 4e-7
+checkpoint_interval = 5e-7
+
+[[body]]
+spacing = 1e-4
+velocity = [0.0, 0.0, -5.0]
+[body.box]
+lo = [0.0, 0.0, 0.0]
+hi = [4e-4, 4e-4, 4e-4]
+
+[[fixed]]
+lo = [0.0, 0.0, 3e-4]
+hi = [4e-4, 4e-4, 4e-4]
+velocity = [0.0, 0.0, -10.0]
+ramp_time = 8e-7
+
+[[tool]]
+plane = { point = [0.0, 0.0, -2.5e-5], normal = [0.0, 0.0, 1.0] }
+"#;
+
+#[test]
+fn a_checkpoint_with_a_plane_tool_and_ramped_groups_resumes_bit_identically() {
+    let dir = fresh_dir("plane-case");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("plane.toml");
+    std::fs::write(&file, PLANE_CASE).unwrap();
+    let args = general_args(&file.display().to_string(), &[]);
+    resume_matches_the_straight_run("resume-plane", &args, &["history.csv", "forces_tool0.csv"]);
+    // the tool was loaded: the cube pressed on it (f_z < 0) in most rows
+    let whole = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli/resume-plane-whole");
+    let loads = read(&whole.join("forces_tool0.csv"));
+    let normal: Vec<f64> = loads
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(4).unwrap().parse().unwrap())
+        .collect();
+    let pressed = normal.iter().filter(|&&l| l < 0.0).count();
+    assert!(
+        2 * pressed > normal.len(),
+        "normal loads on the plane {loads}"
+    );
+}

@@ -547,3 +547,29 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     }
     Ok(Resumed { run, outputs })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_older_checkpoint_is_a_clear_error() {
+        let dir = std::env::temp_dir().join(format!("fvpm-checkpoint-v4-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("checkpoint.h5");
+        h5::write_atomic(&p, |f| {
+            h5::attr_str(f, "format", FORMAT)?;
+            h5::attr(f, "version", 4u32)?;
+            h5::attr_str(f, "case", "")
+        })
+        .unwrap();
+        match read(&p) {
+            Err(CheckpointError::Read(m)) => {
+                assert!(m.contains("version 4") && m.contains("older"), "{m}")
+            }
+            Err(e) => panic!("unexpected error kind: {e}"),
+            Ok(_) => panic!("a version 4 checkpoint was read"),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
