@@ -64,7 +64,15 @@ enum Command {
     Resume { checkpoint: PathBuf },
 }
 
-/// Entry point shared by the `fvpm` binary and the Python package's console script.
+/// What the command line asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Action {
+    Run,
+    Check,
+    Resume,
+}
+
+/// Entry point of the `fvpm` binary (and of the tests that call the CLI in-process).
 pub fn main_with_args<I, T>(args: I) -> i32
 where
     I: IntoIterator<Item = T>,
@@ -78,11 +86,11 @@ where
             return code;
         }
     };
-    let (cmd, path) = match (&cli.command, &cli.case) {
-        (Some(Command::Run { case }), _) => ("run", case.clone()),
-        (Some(Command::Check { case }), _) => ("check", case.clone()),
-        (Some(Command::Resume { checkpoint }), _) => ("resume", checkpoint.clone()),
-        (None, Some(case)) => ("run", case.clone()),
+    let (action, path) = match (&cli.command, &cli.case) {
+        (Some(Command::Run { case }), _) => (Action::Run, case.clone()),
+        (Some(Command::Check { case }), _) => (Action::Check, case.clone()),
+        (Some(Command::Resume { checkpoint }), _) => (Action::Resume, checkpoint.clone()),
+        (None, Some(case)) => (Action::Run, case.clone()),
         (None, None) => {
             eprintln!("fvpm: give a case file, e.g. `fvpm cases/scratch.toml` (see --help)");
             return EXIT_BAD_INPUT;
@@ -101,7 +109,7 @@ where
             return 1;
         }
     }
-    if cmd == "resume" {
+    if action == Action::Resume {
         if !cli.common.set.is_empty() {
             eprintln!("fvpm: resume continues the checkpoint's own case: --set is not allowed");
             return EXIT_BAD_INPUT;
@@ -121,9 +129,9 @@ where
             return EXIT_BAD_INPUT;
         }
     };
-    let result = match cmd {
-        "check" => check(&loaded),
-        _ => run(&loaded, &cli.common),
+    let result = match action {
+        Action::Check => check(&loaded),
+        Action::Run | Action::Resume => run(&loaded, &cli.common),
     };
     match result {
         Ok(code) => code,

@@ -33,7 +33,7 @@ use std::time::Instant;
 use fvpm_core::contact::{Motion, Sphere, Tool};
 use fvpm_core::recipe::{self, ParsedCase};
 use fvpm_core::run::checkpoint::{self, CheckpointError};
-use fvpm_core::run::probes::{next_due, tool_position};
+use fvpm_core::run::probes::tool_position;
 use fvpm_core::run::{reached, write_results, Outputs, Run, RunError};
 use fvpm_core::snapshot::{self, Series};
 use fvpm_core::solver::SolverError;
@@ -273,8 +273,6 @@ pub(crate) struct PySimulation {
     run: Run,
     /// Where the case came from (file path or "<dict>"), for messages.
     source: String,
-    /// The effective case text (after overrides).
-    text: String,
     /// Wall time spent building and stepping (s).
     wall: f64,
     /// The message of the instability that stopped the last `step`/`run`, if any.
@@ -405,7 +403,6 @@ impl PySimulation {
             .map_err(|p| BindingError::Internal(panic_message(p.as_ref())))?
             .map_err(run_error)?;
         Ok(PySimulation {
-            text: run.text.clone(),
             run,
             source,
             wall: t0.elapsed().as_secs_f64(),
@@ -620,7 +617,7 @@ impl PySimulation {
     /// The effective case text (TOML, after overrides), as the CLI stores it in case.toml.
     #[getter]
     fn case_text(&self) -> &str {
-        &self.text
+        &self.run.text
     }
 
     /// Positions x_i (m), shape (N, 3), float64; a read-only view, refreshed by step/run.
@@ -908,7 +905,7 @@ impl PySimulation {
     ///     OSError: the file cannot be written.
     fn save_snapshot(&self, py: Python<'_>, path: PathBuf) -> Result<(), BindingError> {
         self.usable()?;
-        let (run, text) = (&self.run, self.text.as_str());
+        let (run, text) = (&self.run, self.run.text.as_str());
         py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
                 snapshot::write_shot(&path, &run.shot(), text)
@@ -931,17 +928,8 @@ impl PySimulation {
     fn save_checkpoint(&self, py: Python<'_>, path: PathBuf) -> Result<(), BindingError> {
         self.usable()?;
         let run = &self.run;
-        let o = &run.output;
-        let next = |interval: f64| next_due(run.sim.time, interval);
-        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let outputs = Outputs {
-            dir: dir.clone(),
-            case_text: self.text.clone(),
-            series: Series::new(&dir),
-            next_snapshot: next(o.snapshot_interval),
-            next_checkpoint: next(o.checkpoint_interval),
-            wall_before: 0.0,
-        };
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let outputs = Outputs::new(dir, run);
         let wall = self.wall;
         py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
@@ -981,7 +969,6 @@ impl PySimulation {
         Ok(PySimulation {
             run: resumed.run,
             source: path.display().to_string(),
-            text: resumed.outputs.case_text,
             wall: resumed.outputs.wall_before + t0.elapsed().as_secs_f64(),
             error: None,
             broken: None,

@@ -23,20 +23,27 @@ use crate::post::topography::{
 use crate::snapshot::Series;
 
 impl Outputs {
-    /// Start the outputs of a new run in `dir` (created if needed): case.toml and the
-    /// initial snapshot.
-    pub fn start(dir: &Path, run: &Run) -> std::io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
-        write_atomic(&dir.join("case.toml"), run.text.as_bytes())?;
+    /// The schedule of `run` from its current time on, for outputs in `dir`, with nothing
+    /// written yet: the next snapshot and checkpoint at the next multiples of the case's
+    /// intervals.
+    pub fn new(dir: &Path, run: &Run) -> Self {
         let t = run.sim.time;
-        let mut out = Outputs {
+        Outputs {
             dir: dir.to_path_buf(),
             case_text: run.text.clone(),
             series: Series::new(dir),
             next_snapshot: next_due(t, run.output.snapshot_interval),
             next_checkpoint: next_due(t, run.output.checkpoint_interval),
             wall_before: 0.0,
-        };
+        }
+    }
+
+    /// Start the outputs of a new run in `dir` (created if needed): case.toml and the
+    /// initial snapshot.
+    pub fn start(dir: &Path, run: &Run) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        write_atomic(&dir.join("case.toml"), run.text.as_bytes())?;
+        let mut out = Self::new(dir, run);
         out.series.write_shot(&run.shot(), &run.text)?;
         Ok(out)
     }
