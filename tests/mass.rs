@@ -125,11 +125,12 @@ t_melt = 1356.0
             );
             let path = dir.join("rod.toml");
             std::fs::write(&path, text).unwrap();
-            let case = match fvpm_core::case::load_any(&path, &[]).unwrap() {
-                fvpm_core::case::AnyCase::General(l) => l.case,
-                fvpm_core::case::AnyCase::Scratch(_) => unreachable!("a general case"),
+            let loaded = fvpm_core::recipe::load_any(&path, &[]).unwrap();
+            let case = match loaded.case {
+                fvpm_core::recipe::ParsedCase::General(c, _) => c,
+                fvpm_core::recipe::ParsedCase::Scratch(..) => unreachable!("a general case"),
             };
-            let run = fvpm_core::general_run::GeneralRun::new(&case, "rod.toml").unwrap();
+            let run = fvpm_core::run::Run::from_scene(&case, "rod.toml").unwrap();
             let sim = &run.sim;
             let want = rho * std::f64::consts::PI * r * r * len;
             let m = total_mass(sim);
