@@ -5,11 +5,11 @@
 //! (21.42–21.55 mm). Tolerances of the issue: radius ±5 %, length ±3 %.
 //!
 //! The wall is a mirror plane held by a roller layer and the measures are defined in
-//! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`. Three coarse
-//! runs (R0/Δx ≈ 3.2): the defaults with h = 0.75Δx (length and books pass, the radius
-//! misses), the same with `material_volume` (radius misses), and h = Δx with
-//! `material_volume` (everything within the issue's tolerances). `docs/validation.md` has
-//! the numbers and the ladder.
+//! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`. Two coarse
+//! runs (R0/Δx ≈ 3.2), both with the default closure (the masses of the cells, the force on
+//! the material volume, M1): the defaults with h = 0.75Δx (length and books pass, the
+//! radius misses) and h = Δx (everything within the issue's tolerances).
+//! `docs/validation.md` has the numbers and the ladder.
 
 use std::sync::OnceLock;
 
@@ -22,10 +22,10 @@ type Run = (TaylorBar, TaylorShape, Result<(), SolverError>);
 
 /// The coarse runs: (h/Δx, `material_volume`), each made once and shared by the tests
 /// that read it.
-const VARIANTS: [(f64, bool); 3] = [(0.75, false), (0.75, true), (1.0, true)];
+const VARIANTS: [(f64, bool); 2] = [(0.75, true), (1.0, true)];
 
 fn coarse(variant: usize) -> &'static Run {
-    static RUNS: [OnceLock<Run>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    static RUNS: [OnceLock<Run>; 2] = [OnceLock::new(), OnceLock::new()];
     let (h_over_dx, material_volume) = VARIANTS[variant];
     RUNS[variant].get_or_init(|| coarse_run(h_over_dx, material_volume))
 }
@@ -100,18 +100,9 @@ fn taylor_bar_coarse_length_and_books() {
 }
 
 #[test]
-#[ignore = "misses: R = 7.748 mm, +9.1 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +7.6 % at 6 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot (163 particles get a new free surface, free area x1.30)"]
+#[ignore = "misses: with the default closure (cells' masses, material volume, h = 0.75 dx) R = 7.851 mm, +10.6 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +9.6 % at 4, +15.0 % at 5 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot"]
 fn taylor_bar_coarse_impact_face_radius() {
     let (_, s, result) = coarse(0);
-    result.clone().unwrap();
-    let e_r = s.radius / REFERENCE_RADIUS - 1.0;
-    assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
-}
-
-#[test]
-#[ignore = "misses: with material_volume R = 7.774 mm, +9.5 % of 7.1 mm (5 % asked) at R0/dx = 3.2 (+9.1 % at 4 in benches/examples/taylor.rs)"]
-fn taylor_bar_coarse_on_the_material_volume_impact_face_radius() {
-    let (_, s, result) = coarse(1);
     result.clone().unwrap();
     let e_r = s.radius / REFERENCE_RADIUS - 1.0;
     assert!(e_r.abs() <= 0.05, "final radius {} m: {e_r:+.4}", s.radius);
@@ -123,7 +114,7 @@ fn taylor_bar_coarse_final_shape_with_material_volume_and_h_one() {
     // opens fewer holes: free area ×1.14 instead of ×1.30) and the force on m_i/ρ_i
     // (SolverOptions::material_volume): the issue's tolerances, and the books must close to
     // 1 % since the force and the books use one volume
-    let (bar, s, result) = coarse(2);
+    let (bar, s, result) = coarse(1);
     result.clone().unwrap();
     assert_eq!(bar.sim.removed.count, 0);
     let balance = bar.sim.energies.relative_error();

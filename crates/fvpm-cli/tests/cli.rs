@@ -487,7 +487,7 @@ velocity = [0.0, 0.0, -10.0]
 ramp_time = 8e-7
 
 [[tool]]
-plane = { point = [0.0, 0.0, -2.5e-5], normal = [0.0, 0.0, 1.0] }
+plane = { point = [0.0, 0.0, 0.0], normal = [0.0, 0.0, 1.0] }   # the cube's material surface
 "#;
 
 #[test]

@@ -374,6 +374,16 @@ struct Ghosts {
 }
 
 impl Ghosts {
+    /// Append to the per-particle tensors `t` (one per real particle) those of the ghosts,
+    /// R t R of each ghost's source (S6).
+    fn extend_reflected(&self, n: usize, t: &mut Vec<Mat3>) {
+        let ghosts: Vec<Mat3> = (n..self.x.len())
+            .into_par_iter()
+            .map(|j| self.reflect(j, n, &t[self.source(j, n)]))
+            .collect();
+        t.extend(ghosts);
+    }
+
     /// Index of the real particle that extended index j stands for.
     #[inline]
     fn source(&self, j: usize, n: usize) -> usize {
@@ -1528,11 +1538,7 @@ impl Simulation {
                 })
             })
             .collect();
-        let ghost_tau: Vec<Mat3> = (n..xe.len())
-            .into_par_iter()
-            .map(|j| gh.reflect(j, n, &tau[gh.source(j, n)]))
-            .collect();
-        tau.extend(ghost_tau);
+        gh.extend_reflected(n, &mut tau);
         let tau = &tau;
         // C2: a contact force F at the offset r from the centre does the work
         // F·(v_i + L_i r) = F·v_i + P_i : G_i with P_i = (F ⊗ r) C_i/V_i (L_i = G_i C_iᵀ/V_i),
@@ -1561,11 +1567,7 @@ impl Simulation {
                     })
                 })
                 .collect();
-            let ghost_tc: Vec<Mat3> = (n..xe.len())
-                .into_par_iter()
-                .map(|j| gh.reflect(j, n, &tc[gh.source(j, n)]))
-                .collect();
-            tc.extend(ghost_tc);
+            gh.extend_reflected(n, &mut tc);
             Some(tc)
         } else {
             None
