@@ -37,7 +37,7 @@ fi
 cmake --version | head -1
 
 section "Rust: cargo test --workspace"
-cargo test --workspace
+cargo test --workspace --no-fail-fast
 
 section "Python: virtual environment (target/py-test-venv)"
 VENV="$ROOT/target/py-test-venv"

@@ -35,7 +35,11 @@ fn tiny(half: bool) -> case::Case {
 
 /// The scratch case written out by hand as a general scene.
 fn by_hand(c: &case::Case) -> GeneralCase {
-    let surface = scratch_specimen(&c.specimen).unwrap().surface_z;
+    // the surface the indenter meets: the material's top z = 0 (C1′) or the boxes' top
+    let surface = match c.solver.contact_surface {
+        fvpm_core::solver::ContactSurface::Material => 0.0,
+        fvpm_core::solver::ContactSurface::Box => scratch_specimen(&c.specimen).unwrap().surface_z,
+    };
     let ind = &c.indenter;
     let (r, x0) = (ind.radius, ind.start_x);
     let (z0, zb) = (surface + ind.initial_gap + r, surface - ind.depth + r);

@@ -958,8 +958,15 @@ impl Simulation {
             for &(i, _) in &sim.on_plane {
                 share[i as usize] *= 0.5;
             }
-            for i in 0..n {
-                sim.particles.mass[i] = sim.particles.rho[i] * setup.cell_volume[i] * share[i];
+            let p = &mut sim.particles;
+            for (((m, rho), cell), f) in p
+                .mass
+                .iter_mut()
+                .zip(&p.rho)
+                .zip(&setup.cell_volume)
+                .zip(&share)
+            {
+                *m = rho * cell * f;
             }
         }
         sim.had_neighbours = (0..n).map(|i| !sim.nb.row(i).is_empty()).collect();
