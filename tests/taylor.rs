@@ -107,7 +107,7 @@ fn taylor_bar_coarse_comes_to_rest() {
 }
 
 #[test]
-#[ignore = "misses: with the default closure (cells' masses, material volume, h = 0.75 dx) R = 7.851 mm, +10.6 % of 7.1 mm (5 % asked) at R0/dx = 3.2, +9.6 % at 4, +15.0 % at 5 (benches/examples/taylor.rs); the fixed-size boxes open holes in the foot"]
+#[ignore = "misses: with the default closure (cells' masses, material volume, h = 0.75 dx) R = 7.513 mm, +5.8 % of 7.1 mm (5 % asked) in this run; the ladder (benches/examples/taylor.rs, its own settings) gives +10.6 % at R0/dx = 3.2, +9.6 % at 4, +15.0 % at 5; the fixed-size boxes open holes in the foot"]
 fn taylor_bar_coarse_impact_face_radius() {
     let (_, s, result) = coarse(0);
     result.clone().unwrap();
