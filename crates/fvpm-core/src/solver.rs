@@ -1370,6 +1370,8 @@ impl Simulation {
         let material_volume = self.options.material_volume;
         let h3 = &self.ghosts.h3;
         let per_axis = self.options.h_per_axis;
+        // the cell half-extents are read only by the contact (C1′)
+        let has_tools = !self.tools.is_empty();
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -1412,7 +1414,7 @@ impl Simulation {
                 // offset lies within 17° of the plane normal to a (side neighbours: their
                 // β_a comes from the tie-broken faces and has no moment along a), smoothly,
                 // so that d_a does not jump when a pair tilts.
-                if geo.exposed_area[i] > 0.0 {
+                if has_tools && geo.exposed_area[i] > 0.0 {
                     let mut area = [0.0; 3];
                     for e in nb.row(i) {
                         let j = nb.index[e] as usize;
