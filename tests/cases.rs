@@ -85,6 +85,46 @@ fn the_scratch_case_is_still_a_scratch_case() {
     }
 }
 
+/// The depth rule of a scratch recipe without `finest_spacing` / `refined_radius`: at the
+/// seed's 60 µm it is the seed's D/15 and 250 µm; at 20 µm five spacings per contact radius
+/// a = √(h(2R − h)) = 87.2 µm; at 2 µm the floor D/30; given keys are kept as given.
+#[test]
+fn a_scratch_recipe_resolves_its_depth_unless_told_otherwise() {
+    let path = validation_dir().join("../scratch.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let spec = |over: &[&str]| {
+        let over: Vec<String> = over.iter().map(|s| s.to_string()).collect();
+        let (c, _) = case::parse(&text, "scratch.toml", &over).unwrap();
+        (c.specimen.finest_spacing, c.specimen.refined_radius)
+    };
+    let rel = |got: f64, want: f64| (got / want - 1.0).abs() < 1e-12;
+    let (dx, r) = spec(&[]);
+    let a60 = (60e-6f64 * (400e-6 - 60e-6)).sqrt();
+    assert!(rel(dx, 400e-6 / 15.0), "60 µm: Δx = {dx:e}");
+    assert!(
+        rel(r, 1.75 * a60) && (r - 250e-6).abs() < 0.1e-6,
+        "60 µm: r = {r:e}"
+    );
+    let (dx, r) = spec(&["indenter.depth=20e-6"]);
+    let a20 = (20e-6f64 * (400e-6 - 20e-6)).sqrt();
+    assert!(
+        rel(dx, a20 / 5.0) && rel(r, 1.75 * a20),
+        "20 µm: {dx:e}, {r:e}"
+    );
+    let (dx, _) = spec(&["indenter.depth=2e-6"]);
+    assert!(rel(dx, 400e-6 / 30.0), "2 µm: Δx = {dx:e}");
+    let (dx, r) = spec(&[
+        "indenter.depth=20e-6",
+        "specimen.finest_spacing=30e-6",
+        "specimen.refined_radius=300e-6",
+    ]);
+    assert_eq!((dx, r), (30e-6, 300e-6));
+    // a bigger sphere: the rule scales with it
+    let (dx, _) = spec(&["indenter.radius=1e-3", "indenter.depth=20e-6"]);
+    let a = (20e-6f64 * (2e-3 - 20e-6)).sqrt();
+    assert!(rel(dx, (a / 5.0).max(2e-3 / 30.0)), "R = 1 mm: Δx = {dx:e}");
+}
+
 /// P-wave speed from E, ν, ρ: M = E(1 − ν)/((1 + ν)(1 − 2ν)), c_p = √(M/ρ).
 fn p_wave_speed(e: f64, nu: f64, rho: f64) -> f64 {
     (e * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu)) / rho).sqrt()

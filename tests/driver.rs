@@ -37,7 +37,8 @@ fn tiny(half: bool) -> case::Case {
 fn by_hand(c: &case::Case) -> GeneralCase {
     // the surface the indenter meets: the material's top z = 0 (C1′) or the boxes' top
     let surface = match c.solver.contact_surface {
-        fvpm_core::solver::ContactSurface::Material => 0.0,
+        fvpm_core::solver::ContactSurface::Material
+        | fvpm_core::solver::ContactSurface::Stencil => 0.0,
         fvpm_core::solver::ContactSurface::Box => scratch_specimen(&c.specimen).unwrap().surface_z,
     };
     let ind = &c.indenter;

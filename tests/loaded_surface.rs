@@ -68,7 +68,7 @@ fn compress(per_side: usize, platen: Platen, eps_end: f64, options: SolverOption
     let mut tools = Vec::new();
     // the contact surface of the top layer: the material's (L0) or the boxes' top faces
     let overhang = match options.contact_surface {
-        ContactSurface::Material => 0.0,
+        ContactSurface::Material | ContactSurface::Stencil => 0.0,
         ContactSurface::Box => spec.h[0] - 0.5 * dx,
     };
     match platen {

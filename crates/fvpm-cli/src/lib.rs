@@ -178,6 +178,9 @@ fn check(loaded: &LoadedAny) -> Result<i32> {
             println!("case            {}", loaded.file.display());
             println!("particles       {n} ({} fixed)", run.fixed_count);
             println!("{stats}");
+            if let Some(line) = resolution_line(&run) {
+                println!("resolution      {line}");
+            }
         }
         None => {
             println!("case            {} (general scene)", loaded.file.display());
@@ -360,6 +363,25 @@ fn status(run: &Run) -> String {
     }
 }
 
+/// How well a scratch recipe's finest spacing resolves its contact (None for a general
+/// scene): the contact radius a and the depth over Δx, with a warning below a/Δx = 5.
+fn resolution_line(run: &Run) -> Option<String> {
+    let sc = run.scratch.as_ref()?;
+    let (r, h, dx) = (sc.indenter.radius, sc.indenter.depth, sc.finest_spacing);
+    let a = fvpm_core::case::contact_radius(r, h);
+    let warn = if a / dx < 5.0 {
+        " — below 5 spacings per contact radius the load is not resolved to 5 % (docs/validation.md)"
+    } else {
+        ""
+    };
+    Some(format!(
+        "contact radius a = {:.1} µm: a/Δx = {:.2}, depth/Δx = {:.2}{warn}",
+        a * 1e6,
+        a / dx,
+        h / dx
+    ))
+}
+
 /// The line that reports a run's results.
 fn results_line(run: &Run, s: &fvpm_core::run::Summary) -> String {
     if let Some(sc) = &s.scratch {
@@ -413,6 +435,9 @@ fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Re
             end,
             dir.display()
         );
+        if let Some(line) = resolution_line(&run) {
+            eprintln!("fvpm: {line}");
+        }
     }
     let mut progress = Progress::new(common.quiet, time0, end);
     let mut failure = None;

@@ -131,7 +131,7 @@ impl Default for Indenter {
             slide_distance: 2e-3,
             start_x: 0.1e-3,
             initial_gap: 0.0,
-            stiffness: 1.0,
+            stiffness: crate::contact::DEFAULT_STIFFNESS,
             damping: 0.1,
             friction: 0.0,
             dwell: 0.0,
@@ -201,10 +201,60 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedCase, CaseError> 
 
 /// Parse and validate case text (see [`load`]); returns the case and the effective text.
 pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<(Case, String), CaseError> {
-    let (_, effective) = effective_text(text, file, overrides)?;
-    let case: Case = deserialize(&effective, file, overrides)?;
+    let (table, effective) = effective_text(text, file, overrides)?;
+    let case = deserialize_scratch(&table, &effective, file, overrides)?;
     case.validate(file)?;
     Ok((case, effective))
+}
+
+/// The contact radius a = √(h(2R − h)) of a sphere of radius R at the depth h < R below a
+/// flat surface (the geometric chord, without pile-up or sink-in).
+pub fn contact_radius(radius: f64, depth: f64) -> f64 {
+    (depth * (2.0 * radius - depth)).max(0.0).sqrt()
+}
+
+/// The specimen's resolution by the depth rule, for a sphere of radius R at the depth h:
+///
+/// ```text
+/// Δx₀ = clamp(a/5, D/30, D/15),   r_refined = 1.75 a,   a = √(h(2R − h)), D = 2R
+/// ```
+///
+/// At least five spacings per contact radius: the quasi-static indentation of the FE
+/// reference reads −3.3 % at a/Δx = 4.5 (20 µm) and −4.3 % at 5.8 (60 µm), −7.6 % and
+/// −8.9 % at 3.4 and 3.9 (`docs/validation.md`). Never coarser than the seed's D/15, never
+/// finer than D/30 (the cost grows as Δx⁻⁴; below it a/Δx falls under 5, which the run's
+/// report states). The refined core reaches 1.75 a from the centre line (the seed's 250 µm
+/// at its 60 µm). Returns (finest spacing, refined radius) in m.
+pub fn depth_rule(radius: f64, depth: f64) -> (f64, f64) {
+    let a = contact_radius(radius, depth);
+    let d = 2.0 * radius;
+    ((a / 5.0).clamp(d / 30.0, d / 15.0), 1.75 * a)
+}
+
+/// Deserialise a scratch recipe from its effective table and text; a `[specimen]` that
+/// gives no `finest_spacing` (or no `refined_radius`) gets it from the depth rule
+/// ([`depth_rule`]) of its indenter.
+pub(crate) fn deserialize_scratch(
+    table: &toml::Table,
+    effective: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<Case, CaseError> {
+    let mut case: Case = deserialize(effective, file, overrides)?;
+    let spec = table.get("specimen").and_then(toml::Value::as_table);
+    let given = |key: &str| spec.is_some_and(|t| t.contains_key(key));
+    let (r, h) = (case.indenter.radius, case.indenter.depth);
+    // an impossible indenter is left to `validate`, which names it
+    if r.is_finite() && h.is_finite() && r > 0.0 && h > 0.0 && h < r {
+        let (dx, refined) = depth_rule(r, h);
+        if !given("finest_spacing") {
+            case.specimen.finest_spacing = dx;
+        }
+        if !given("refined_radius") {
+            case.specimen.refined_radius = refined;
+        }
+    }
+    Ok(case)
 }
 
 /// The file's text as a TOML table with the overrides applied, and the effective text

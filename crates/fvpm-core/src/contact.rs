@@ -17,8 +17,9 @@
 //! Hertz, this rule 1–4 % (`docs/validation.md`).
 //!
 //! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
-//! stiffness factor (default 1): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL step already
-//! resolves (ω Δt ≤ 0.4√α at Courant number 1), so contact adds no time-step restriction.
+//! stiffness factor ([`DEFAULT_STIFFNESS`] = 4): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL
+//! step already resolves (ω Δt ≤ 0.4√α at Courant number 1), so contact adds no time-step
+//! restriction.
 //! Only particles with exposed area (a_i > 0, from the geometry sweep) are candidates, so
 //! subsurface particles whose boxes reach near the surface are not loaded directly.
 //! Coulomb friction is optional (μ = 0 by default): F_t = −μ F_n v_t/√(|v_t|² + v_ε²).
@@ -84,6 +85,12 @@ pub struct Plane {
     pub damping: f64,
     pub friction: f64,
 }
+
+/// The default penalty stiffness factor α (k = α ρ0 c_p² ℓ): the spring's own compliance,
+/// about ℓ/α of material, then costs Hertz 0.2 % at a/Δx = 4 (α = 1: 6 %), and with the
+/// carried contact cell (C1″) the penalty is conservative, so the stiffer spring does not
+/// pump energy (`docs/validation.md`). ω Δt ≤ 0.4√α = 0.8 at Courant number 1.
+pub const DEFAULT_STIFFNESS: f64 = 2.0;
 
 /// Regularisation speed of the friction law (m/s).
 const FRICTION_SLIP_SPEED: f64 = 1e-3;
@@ -248,10 +255,15 @@ fn penalty(
 }
 
 /// Forces of all tools on the particles (written to `out`, N) and the force of the
-/// particles on each tool (returned, N). `h` are the box half-widths (for the broad phase).
-/// `offset(i, n)` is the offset o from particle i's centre to its contact point, given the
-/// unit normal n from the tool through the centre (−h_i n for the box face, C1; the
-/// centroid of its share of the material surface, C1′). `v(i, o)` is the velocity of the
+/// particles on each tool (returned, N). `reach[i]` bounds |o| (for the broad phase).
+/// `offset(i, n)` gives, for the unit normal n from the tool through particle i's centre,
+/// the arm o from the centre to the contact point and the depth d of the particle's
+/// surface below its centre along −n (o = −h_i n, d = h_i for the box face, C1; −d(n) n on
+/// the stencil's cell, C1′; the support point and function of the carried cell, C1″, or
+/// o = 0 where the cell is clamped to the box). The penetration is δ = d − s with s the
+/// signed distance of the centre from the tool, and the force k δ n plus, for a sphere,
+/// k δ (o − (n·o)n)/|x_i − x_s|: the gradient of ½kδ² when d = −n·o is the support
+/// function of a cell (zero when o ∥ n). `v(i, o)` is the velocity of the
 /// material at that point (v_i + L_i o with the balanced application C2, whose power it is,
 /// or v_i), for the damping and the friction. `moment[i]` receives Σ_tools F ⊗ o (N·m),
 /// for C2. `modulus[m]` is the P-wave modulus ρ0c_p² and `rho0[m]` the reference density of
@@ -261,11 +273,11 @@ pub fn tool_forces(
     tools: &[Tool],
     x: &[[f64; 3]],
     v: &(dyn Fn(usize, [f64; 3]) -> [f64; 3] + Sync),
-    h: &[f64],
-    offset: &(dyn Fn(usize, [f64; 3]) -> [f64; 3] + Sync),
+    reach: &[f64],
+    offset: &(dyn Fn(usize, [f64; 3]) -> ([f64; 3], f64) + Sync),
     mass: &[f64],
     active: &[bool],
-    exposed: &[f64],
+    exposed: Option<&[f64]>,
     modulus: &[f64],
     rho0: &[f64],
     material: &[u16],
@@ -280,7 +292,7 @@ pub fn tool_forces(
             .into_par_iter()
             .map(|i| {
                 let none = ([0.0; 3], [0.0; 3]);
-                if !active[i] || exposed[i] <= 0.0 || mass[i] <= 0.0 {
+                if !active[i] || exposed.is_some_and(|a| a[i] <= 0.0) || mass[i] <= 0.0 {
                     return none;
                 }
                 let m_mod = modulus[material[i] as usize];
@@ -289,28 +301,26 @@ pub fn tool_forces(
                 match tool {
                     Tool::Sphere(s) => {
                         let d = sub(x[i], s.centre);
-                        // broad phase: the contact point lies within h_i of the centre
-                        if d.iter().any(|c| c.abs() >= s.radius + h[i]) {
+                        // broad phase: the contact point lies within reach_i of the centre
+                        if d.iter().any(|c| c.abs() >= s.radius + reach[i]) {
                             return none;
                         }
                         let r = dot(d, d).sqrt();
                         if r == 0.0 {
                             return none;
                         }
+                        let n = [d[0] / r, d[1] / r, d[2] / r];
                         // the contact point x_i + o and its penetration into the sphere
-                        // (parry's signed distance), along the sphere's normal there
-                        let o = offset(i, [d[0] / r, d[1] / r, d[2] / r]);
-                        let q = [d[0] + o[0], d[1] + o[1], d[2] + o[2]];
+                        // along the line of centres; parry's signed distance of the centre
+                        let (o, depth) = offset(i, n);
                         let ball = Ball::new(s.radius);
-                        let local = parry3d_f64::math::Vector::new(q[0], q[1], q[2]);
-                        let delta = -ball.distance_to_local_point(local, false);
-                        let rq = dot(q, q).sqrt();
-                        if delta <= 0.0 || rq == 0.0 {
+                        let local = parry3d_f64::math::Vector::new(d[0], d[1], d[2]);
+                        let delta = depth - ball.distance_to_local_point(local, false);
+                        if delta <= 0.0 {
                             return none;
                         }
-                        let n = [q[0] / rq, q[1] / rq, q[2] / rq];
                         let k = s.stiffness * m_mod * ell();
-                        let f = penalty(
+                        let mut f = penalty(
                             delta,
                             n,
                             sub(v(i, o), s.velocity),
@@ -319,15 +329,20 @@ pub fn tool_forces(
                             s.damping,
                             s.friction,
                         );
+                        // the turn of the line of centres changes the support −n·o
+                        let on = dot(n, o);
+                        for a in 0..3 {
+                            f[a] += k * delta * (o[a] - on * n[a]) / r;
+                        }
                         (f, o)
                     }
                     Tool::Plane(p) => {
                         let gap = dot(sub(x[i], p.point), p.normal);
-                        if gap >= h[i] {
+                        if gap >= reach[i] {
                             return none;
                         }
-                        let o = offset(i, p.normal);
-                        let delta = -(gap + dot(o, p.normal));
+                        let (o, depth) = offset(i, p.normal);
+                        let delta = depth - gap;
                         if delta <= 0.0 {
                             return none;
                         }

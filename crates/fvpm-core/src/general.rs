@@ -203,8 +203,8 @@ pub struct ToolSpec {
     pub velocity: [f64; 3],
     /// Piecewise-linear path: rows [t (s), x, y, z (m)], at rest after the last.
     pub path: Option<Vec<[f64; 4]>>,
-    /// Penalty stiffness factor α (default 1).
-    #[serde(default = "one")]
+    /// Penalty stiffness factor α (default [`crate::contact::DEFAULT_STIFFNESS`]).
+    #[serde(default = "default_stiffness")]
     pub stiffness: f64,
     /// Damping ratio ζ (default 0.1).
     #[serde(default = "tenth")]
@@ -214,12 +214,12 @@ pub struct ToolSpec {
     pub friction: f64,
 }
 
-fn one() -> f64 {
-    1.0
-}
-
 fn tenth() -> f64 {
     0.1
+}
+
+fn default_stiffness() -> f64 {
+    crate::contact::DEFAULT_STIFFNESS
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

@@ -57,7 +57,7 @@ pub fn parse_any(text: &str, file: &str, overrides: &[String]) -> Result<ParsedC
     let (table, effective) = case::effective_text(text, file, overrides)?;
     match table.get("scene") {
         None => {
-            let c: Case = case::deserialize(&effective, file, overrides)?;
+            let c: Case = case::deserialize_scratch(&table, &effective, file, overrides)?;
             c.validate(file)?;
             Ok(ParsedCase::Scratch(c, effective))
         }

@@ -130,10 +130,10 @@ pub struct SolverOptions {
     /// ([`Setup::cell_volume`]) it is the consistent closure of a body whose mass, volume
     /// and surface are its physical ones (M1 in `docs/theory.md` §2).
     pub material_volume: bool,
-    /// Where a particle meets a tool: at its box face, h_i from its centre (`box`), or at
-    /// the surface of its material cell (`material`, the default; C1′ in `docs/theory.md`
-    /// §3): n·M_i n/Σ_j|β_ij·n| from its centre along the contact normal n, half the layer
-    /// spacing along n, which follows the strain. With the masses of the material cells the
+    /// Where a particle meets a tool: at its box face, h_i from its centre (`box`), at the
+    /// surface of its material cell carried by the particle's deformation (`material`, the
+    /// default; C1″ in `docs/theory.md` §3), or at that cell's surface re-measured from the
+    /// stencil every step (`stencil`, C1′). With the masses of the material cells the
     /// material surface is where the body ends.
     pub contact_surface: ContactSurface,
     /// Apply each contact force at its contact point x_i + r_i through the particle's
@@ -154,8 +154,13 @@ pub struct SolverOptions {
 pub enum ContactSurface {
     /// The box face: h_i from the centre.
     Box,
-    /// The material cell's surface: n·M_i n/Σ_j|β_ij·n| from the centre along n.
+    /// The material cell's surface, the ellipsoid F_i·diag(d⁰_i) carried by the particle's
+    /// deformation gradient from its half-extents d⁰ at t = 0 (C1″): the contact point then
+    /// moves with the point velocity v_i + L_i r_i, and the penalty is conservative.
     Material,
+    /// The material cell's surface re-measured every step from the stencil, d_a = M_aa/A_a
+    /// (C1′): it depends on the neighbours' positions, which the force does not carry.
+    Stencil,
 }
 
 impl Default for SolverOptions {
@@ -337,6 +342,75 @@ impl SymmetryPlane {
         }
         Ok(())
     }
+}
+
+/// C1″: the offset from a particle's centre to the point of its carried cell, the
+/// ellipsoid x = S u (|u| ≤ 1, S = F diag(d⁰)), whose outward normal is −n:
+/// o = −S Sᵀn / |Sᵀn|. Its support function along −n is |Sᵀn| = −n·o, and under Ḟ = LF it
+/// changes at −n·L o: the penetration rate is −n·(v_i + L_i o − v_tool), the normal part of
+/// the point velocity that C2 books, so the penalty ½kδ² is conservative (`docs/theory.md`
+/// §3, C1″).
+fn cell_support_point(f: &Mat3, d0: &[f64; 3], n: [f64; 3]) -> [f64; 3] {
+    // Sᵀn = diag(d⁰) Fᵀ n
+    let stn: [f64; 3] =
+        std::array::from_fn(|b| d0[b] * (0..3).map(|a| f[a][b] * n[a]).sum::<f64>());
+    let len = dot(stn, stn).sqrt();
+    if len == 0.0 {
+        return [0.0; 3];
+    }
+    // S (Sᵀn) = F diag(d⁰) Sᵀn
+    std::array::from_fn(|a| -(0..3).map(|b| f[a][b] * d0[b] * stn[b]).sum::<f64>() / len)
+}
+
+/// The half-extents of particle i's material cell along the axes (C1′):
+///
+/// ```text
+/// d_a = M_aa / A_a,   M_aa = ½Σ_j (x_j − x_i)_a β_ij,a,   A_a = Σ_j w_ja |β_ij,a|,
+/// w_ja = min(1, (x_j − x_i)_a² / (0.09 |x_j − x_i|²))
+/// ```
+///
+/// the stencil's moment along a over its flux area along a, which is half the spacing of
+/// the layers along a for a one-sided stencil (a surface layer) as for a two-sided one,
+/// whatever the strain (a layer compressed to λΔx gives λΔx/2). The ratio is used, not
+/// (W_i − M_aa)/|B_i,a|: with the tie-broken coincident faces of a lattice, the exposed area
+/// and the one-sided moment are both shared unevenly (±15 %) among a flat surface's
+/// particles, but together. The weight w fades out the pairs whose offset lies within 17°
+/// of the plane normal to a (side neighbours: their β_a comes from the tie-broken faces
+/// and has no moment along a), smoothly, so that d_a does not jump when a pair tilts. An
+/// axis without flux area gets h (the box half-width), and d_a ≤ h.
+fn cell_half_extents(
+    i: usize,
+    x: &[[f64; 3]],
+    h: f64,
+    nb: &Neighbours,
+    beta: &[[f64; 3]],
+    xe: &[[f64; 3]],
+    ae: &[bool],
+) -> [f64; 3] {
+    let mut moment = [0.0; 3];
+    let mut area = [0.0; 3];
+    for e in nb.row(i) {
+        let j = nb.index[e] as usize;
+        if !ae[j] {
+            continue;
+        }
+        let dx = [xe[j][0] - x[i][0], xe[j][1] - x[i][1], xe[j][2] - x[i][2]];
+        let d2 = dot(dx, dx);
+        for a in 0..3 {
+            moment[a] += 0.5 * dx[a] * beta[e][a];
+            if d2 > 0.0 {
+                let w = (dx[a] * dx[a] / (0.09 * d2)).min(1.0);
+                area[a] += w * beta[e][a].abs();
+            }
+        }
+    }
+    std::array::from_fn(|a| {
+        if area[a] > 0.0 {
+            (moment[a] / area[a]).clamp(0.0, h)
+        } else {
+            h
+        }
+    })
 }
 
 /// H1′: per-axis half-widths h_a = h⁰·√((F Fᵀ)_aa), the length of row a of F times h⁰
@@ -641,10 +715,14 @@ pub struct Simulation {
     h_build: Vec<f64>,
     /// With `h_per_axis`: the per-axis half-widths at the last neighbour build.
     h_build3: Vec<[f64; 3]>,
-    /// With `h_follows_stretch`: the initial half-widths h⁰ and the deformation gradients F
-    /// (empty otherwise).
+    /// With `h_follows_stretch`: the initial half-widths h⁰ (empty otherwise).
     h0: Vec<f64>,
+    /// The deformation gradients F (Ḟ = L F from the identity at t = 0) when
+    /// [`Simulation::tracks_deformation`] (empty otherwise).
     deformation: Vec<Mat3>,
+    /// With the carried contact cell (C1″): each particle's cell half-extents d⁰ along the
+    /// axes at t = 0 (empty otherwise).
+    cell_extent0: Vec<[f64; 3]>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -921,9 +999,12 @@ impl Simulation {
             h_build3: Vec::new(),
             h0: Vec::new(),
             deformation: Vec::new(),
+            cell_extent0: Vec::new(),
         };
         if sim.options.h_follows_stretch {
             sim.h0.clone_from(&sim.particles.h);
+        }
+        if sim.tracks_deformation() {
             sim.deformation = vec![IDENTITY; n];
         }
         for t in &sim.tools {
@@ -970,6 +1051,9 @@ impl Simulation {
             }
         }
         sim.had_neighbours = (0..n).map(|i| !sim.nb.row(i).is_empty()).collect();
+        if sim.carries_cell() {
+            sim.cell_extent0 = sim.stencil_half_extents();
+        }
         sim.compute_velocity_gradient();
         let f = sim.forces();
         sim.set_accelerations(&f.0);
@@ -1309,21 +1393,43 @@ impl Simulation {
         });
     }
 
+    /// Whether the deformation gradients F_i are carried: for the boxes that follow the
+    /// stretch (H1) or for the contact cells (C1″).
+    fn tracks_deformation(&self) -> bool {
+        self.options.h_follows_stretch || self.carries_cell()
+    }
+
+    /// Whether the contact uses the carried material cells (C1″): tools and
+    /// `contact_surface = material`.
+    fn carries_cell(&self) -> bool {
+        !self.tools.is_empty() && self.options.contact_surface == ContactSurface::Material
+    }
+
+    /// The stencil's cell half-extents (C1′, [`cell_half_extents`]) of every active particle.
+    fn stencil_half_extents(&self) -> Vec<[f64; 3]> {
+        let p = &self.particles;
+        let (xe, ae) = (&self.ghosts.x, &self.ghosts.active);
+        (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                if p.active[i] {
+                    cell_half_extents(i, &p.x, p.h[i], &self.nb, &self.beta, xe, ae)
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect()
+    }
+
     /// H1: F_i ← (I − ½ΔtL_i)⁻¹(I + ½ΔtL_i)F_i (midpoint rule for Ḟ = LF, second order, and
-    /// det F follows the continuity equation S3 to second order), then h_i = h_i⁰·λ_max(F_i)
-    /// with λ_max² the largest eigenvalue of FᵀF. The new half-widths take effect at the next
-    /// geometry update, so each step's forces and strain rates use one and the same geometry
-    /// (S1–S2 stay work-conjugate). Fixed particles keep their boxes.
-    fn follow_stretch(&mut self, dt: f64) {
+    /// det F follows the continuity equation S3 to second order). Fixed particles keep F = I.
+    fn advance_deformation(&mut self, dt: f64) {
         let l = &self.velocity_gradient;
-        let p = &mut self.particles;
-        let h0 = &self.h0;
-        let per_axis = self.options.h_per_axis;
+        let p = &self.particles;
         self.deformation
             .par_iter_mut()
-            .zip(p.h.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (f, h))| {
+            .for_each(|(i, f)| {
                 if !p.active[i] || p.kind[i] == Kind::Fixed {
                     return;
                 }
@@ -1342,6 +1448,26 @@ impl Simulation {
                     }),
                 };
                 *f = mat_mul(&step, f);
+            });
+    }
+
+    /// H1: h_i = h_i⁰·λ_max(F_i) with λ_max² the largest eigenvalue of FᵀF (F from
+    /// [`Self::advance_deformation`]). The new half-widths take effect at the next geometry
+    /// update, so each step's forces and strain rates use one and the same geometry (S1–S2
+    /// stay work-conjugate). Fixed particles keep their boxes.
+    fn follow_stretch(&mut self) {
+        let p = &mut self.particles;
+        let h0 = &self.h0;
+        let per_axis = self.options.h_per_axis;
+        let (active, kind) = (&p.active, &p.kind);
+        self.deformation
+            .par_iter()
+            .zip(p.h.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (f, h))| {
+                if !active[i] || kind[i] == Kind::Fixed {
+                    return;
+                }
                 let c: Mat3 = std::array::from_fn(|a| {
                     std::array::from_fn(|b| (0..3).map(|k| f[k][a] * f[k][b]).sum())
                 });
@@ -1370,8 +1496,9 @@ impl Simulation {
         let material_volume = self.options.material_volume;
         let h3 = &self.ghosts.h3;
         let per_axis = self.options.h_per_axis;
-        // the cell half-extents are read only by the contact (C1′)
-        let has_tools = !self.tools.is_empty();
+        // the re-measured cell half-extents are read only by the contact (C1′)
+        let stencil_cell =
+            !self.tools.is_empty() && self.options.contact_surface == ContactSurface::Stencil;
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -1402,46 +1529,8 @@ impl Simulation {
                     }
                 }
                 let vol = geo.volume[i];
-                // C1′: the half-extents of the particle's material cell along the axes,
-                // d_a = M_aa/A_a: the stencil's moment along a over its flux area along a,
-                // A_a = Σ_j w_ja|β_ij,a|, which is half the spacing of the layers along a
-                // for a one-sided stencil (a surface layer) as for a two-sided one, whatever
-                // the strain (a layer compressed to λΔx gives λΔx/2). The ratio is used, not
-                // (W_i − M_aa)/|B_i,a|: with the tie-broken coincident faces of a lattice,
-                // the exposed area and the one-sided moment are both shared unevenly
-                // (±15 %) among a flat surface's particles, but together. The weight w_ja =
-                // min(1, c/0.09), c = (x_j − x_i)_a²/|x_j − x_i|², fades out the pairs whose
-                // offset lies within 17° of the plane normal to a (side neighbours: their
-                // β_a comes from the tie-broken faces and has no moment along a), smoothly,
-                // so that d_a does not jump when a pair tilts.
-                if has_tools && geo.exposed_area[i] > 0.0 {
-                    let mut area = [0.0; 3];
-                    for e in nb.row(i) {
-                        let j = nb.index[e] as usize;
-                        if !ae[j] {
-                            continue;
-                        }
-                        let dx = [
-                            xe[j][0] - p.x[i][0],
-                            xe[j][1] - p.x[i][1],
-                            xe[j][2] - p.x[i][2],
-                        ];
-                        let d2 = dot(dx, dx);
-                        if d2 == 0.0 {
-                            continue;
-                        }
-                        for a in 0..3 {
-                            let w = (dx[a] * dx[a] / (0.09 * d2)).min(1.0);
-                            area[a] += w * beta[e][a].abs();
-                        }
-                    }
-                    for a in 0..3 {
-                        off[a] = if area[a] > 0.0 {
-                            (m[a][a] / area[a]).clamp(0.0, p.h[i])
-                        } else {
-                            p.h[i]
-                        };
-                    }
+                if stencil_cell && geo.exposed_area[i] > 0.0 {
+                    *off = cell_half_extents(i, &p.x, p.h[i], nb, beta, xe, ae);
                 }
                 let inv = if corrected {
                     invert3(&m)
@@ -1733,23 +1822,70 @@ impl Simulation {
     /// Contact forces of the tools on the particles (C1, C1′) and their moments about the
     /// particle centres (for C2); the force of the particles on each tool.
     fn contact(&mut self) {
+        if self.tools.is_empty() {
+            self.contact_force
+                .par_iter_mut()
+                .for_each(|f| *f = [0.0; 3]);
+            self.contact_moment
+                .par_iter_mut()
+                .for_each(|m| *m = [[0.0; 3]; 3]);
+            self.tool_forces.clear();
+            return;
+        }
+        let n = self.particles.len();
+        // tools given after the start (e.g. from Python): the cells are measured now
+        if self.carries_cell() && self.cell_extent0.len() != n {
+            self.cell_extent0 = self.stencil_half_extents();
+            if self.deformation.len() != n {
+                self.deformation = vec![IDENTITY; n];
+            }
+        }
         let p = &self.particles;
         let consts = &self.consts;
         let surface = self.options.contact_surface;
         let offsets = &self.surface_offset;
+        let (cell0, deformation) = (&self.cell_extent0, &self.deformation);
         // the contact point's offset from the centre, given the unit normal n from the tool
-        // through the centre: h_i back along n (C1, the box face), or the centroid of the
-        // particle's share of the material surface (C1′)
-        let offset = |i: usize, n: [f64; 3]| {
-            let d = match surface {
-                ContactSurface::Box => p.h[i],
-                // the support of the cell's ellipsoid of half-extents d_a along n
-                ContactSurface::Material => {
-                    let e = offsets[i];
-                    ((e[0] * n[0]).powi(2) + (e[1] * n[1]).powi(2) + (e[2] * n[2]).powi(2)).sqrt()
+        // through the centre
+        let offset = |i: usize, n: [f64; 3]| match surface {
+            // the box face, h_i back along n (C1)
+            ContactSurface::Box => ([-p.h[i] * n[0], -p.h[i] * n[1], -p.h[i] * n[2]], p.h[i]),
+            // the support of the stencil's cell of half-extents d_a along n (C1′)
+            ContactSurface::Stencil => {
+                let e = offsets[i];
+                let d =
+                    ((e[0] * n[0]).powi(2) + (e[1] * n[1]).powi(2) + (e[2] * n[2]).powi(2)).sqrt();
+                ([-d * n[0], -d * n[1], -d * n[2]], d)
+            }
+            // C1″: the point of the carried cell S = F diag(d⁰) whose outward normal is −n,
+            // o = −S Sᵀn/|Sᵀn|, and the support function |Sᵀn| = −n·o; a cell stretched
+            // beyond the particle's box is cut by the ball of radius h_i, whose support h_i
+            // does not change with F, so the arm is then zero (the potential ½kδ² keeps no
+            // dependence on F, and C2 books no power through L_i)
+            ContactSurface::Material => {
+                let o = cell_support_point(&deformation[i], &cell0[i], n);
+                let depth = -dot(n, o);
+                if depth > p.h[i] {
+                    ([0.0; 3], p.h[i])
+                } else {
+                    (o, depth)
                 }
-            };
-            [-d * n[0], -d * n[1], -d * n[2]]
+            }
+        };
+        // a bound on |o| for the broad phase
+        let reach: Vec<f64> = match surface {
+            ContactSurface::Material => (0..p.len())
+                .into_par_iter()
+                .map(|i| {
+                    let (f, e) = (&deformation[i], &cell0[i]);
+                    (0..3)
+                        .map(|a| (0..3).map(|b| (f[a][b] * e[b]).powi(2)).sum::<f64>())
+                        .sum::<f64>()
+                        .sqrt()
+                        .min(p.h[i])
+                })
+                .collect(),
+            _ => p.h.clone(),
         };
         let balanced = self.options.balanced_contact;
         let lgrad = &self.velocity_gradient;
@@ -1767,11 +1903,15 @@ impl Simulation {
             &self.tools,
             &p.x,
             &point_velocity,
-            &p.h,
+            &reach,
             &offset,
             &p.mass,
             &p.active,
-            &self.geo.exposed_area,
+            // the cells of C1″ tile the body: a tool reaches a buried cell only through the
+            // cells above it, so every particle is a candidate and none enters the contact
+            // with a finite penetration when it becomes exposed (the box faces of C1 and
+            // the stencil's cells of C1′ reach past the surface layer: exposed ones only)
+            (surface != ContactSurface::Material).then_some(&self.geo.exposed_area[..]),
             &consts
                 .iter()
                 .map(|c| c.rho0 * c.cp * c.cp)
@@ -2088,8 +2228,11 @@ impl Simulation {
         }
         // strain rates at v^{n+1/2}, stress update
         self.compute_velocity_gradient();
+        if self.tracks_deformation() {
+            self.advance_deformation(dt);
+        }
         if self.options.h_follows_stretch {
-            self.follow_stretch(dt);
+            self.follow_stretch();
         }
         let (wp, failed) = self.update_stress(dt);
         if !failed.is_empty() {

@@ -1,5 +1,5 @@
 //! Checkpoints: everything a run of any case needs to continue bit for bit, in one HDF5
-//! file (format `fvpm checkpoint`, version 5; every float is stored as f64, so nothing is
+//! file (format `fvpm checkpoint`, version 6; every float is stored as f64, so nothing is
 //! rounded). Written atomically (temporary file, then rename): a kill at any moment leaves
 //! the previous checkpoint whole.
 //!
@@ -14,7 +14,7 @@
 //!   the neighbour list (`nb_offsets` u64, `nb_index`, `nb_rev` u32), the cached geometry
 //!   (`volume`, `boundary`, `exposed_area`, `gamma`, `moment`, `beta`, `ell`), `x_build`,
 //!   `had_neighbours`, the symmetry-plane state (`ghost_src`, `ghost_plane`, `h_build`,
-//!   `h_build_axes` (K, 3) with per-axis boxes, `h0`, `deformation`, the held on-plane set
+//!   `h_build_axes` (K, 3) with per-axis boxes, `h0`, `deformation` (N or 0, 9), `cell_extent0` (N or 0, 3, since version 6), the held on-plane set
 //!   `on_plane_particle` u32 and `on_plane_plane` u8), `tool_forces`, `energies` (8: kinetic, elastic, plastic_work,
 //!   dissipated, external_work, removed, initial, scale), `removed` (6: mass, momentum x y
 //!   z, energy, count); attributes `time`, `step`, `dt`, `neighbour_builds` and `tools` (the
@@ -47,7 +47,7 @@ use crate::solver::state::SolverState;
 use crate::solver::{Energies, Kind, Particles, Removed, SolverError, VelocityBc};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 5;
+const VERSION: u32 = 6;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -135,13 +135,15 @@ pub fn write(path: &Path, run: &Run, outputs: &Outputs, wall: f64) -> std::io::R
         h5::put(&g, "on_plane_plane", &held_k, &[held_k.len()], None)?;
         let ns = s.h0.len();
         h5::put(&g, "h0", s.h0, &[ns], Some("m"))?;
+        let nf = s.deformation.len();
         h5::put(
             &g,
             "deformation",
             &flat9(s.deformation),
-            &[ns, 9],
+            &[nf, 9],
             Some("1"),
         )?;
+        h5::put3(&g, "cell_extent0", s.cell_extent0, "m")?;
         h5::put3(&g, "x", &p.x, "m")?;
         h5::put3(&g, "v", &p.v, "m/s")?;
         h5::put(&g, "h", &p.h, &[n], Some("m"))?;
@@ -412,7 +414,14 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
             h5::get3(&g, "h_build_axes", k).map_err(ctx)?
         },
         h0: h5::get::<f64>(&g, "h0", &[ns]).map_err(ctx)?,
-        deformation: unflat9(&h5::get::<f64>(&g, "deformation", &[ns, 9]).map_err(ctx)?),
+        deformation: {
+            let k = h5::rows(&g, "deformation").map_err(ctx)?;
+            unflat9(&h5::get::<f64>(&g, "deformation", &[k, 9]).map_err(ctx)?)
+        },
+        cell_extent0: {
+            let k = h5::rows(&g, "cell_extent0").map_err(ctx)?;
+            h5::get3(&g, "cell_extent0", k).map_err(ctx)?
+        },
         energies_live_since: {
             let k: i64 = h5::read_attr(&g, "energies_live_since").map_err(ctx)?;
             u64::try_from(k).ok()

@@ -179,7 +179,7 @@ impl Run {
         // depths are measured from the surface the indenter meets: the material's top
         // z = 0 (C1′) or the boxes' top faces (C1)
         let top = match case.solver.contact_surface {
-            ContactSurface::Material => 0.0,
+            ContactSurface::Material | ContactSurface::Stencil => 0.0,
             ContactSurface::Box => spec.surface_z,
         };
         let (surface_z, stats, half) = (top, spec.stats(), spec.symmetry_plane_y.is_some());

@@ -65,7 +65,10 @@ pub struct SolverState {
     /// those captured since, S6′).
     pub on_plane: Vec<(u32, u8)>,
     pub h0: Vec<f64>,
+    /// The deformation gradients, with `h_follows_stretch` or the carried contact cells.
     pub deformation: Vec<Mat3>,
+    /// With the carried contact cells (C1″), their half-extents at t = 0 (else empty).
+    pub cell_extent0: Vec<[f64; 3]>,
     /// The step from which the energy books were non-zero (the balance check's start).
     pub energies_live_since: Option<u64>,
 }
@@ -105,6 +108,7 @@ pub struct StateRef<'a> {
     pub on_plane: &'a [(u32, u8)],
     pub h0: &'a [f64],
     pub deformation: &'a [Mat3],
+    pub cell_extent0: &'a [[f64; 3]],
     pub energies_live_since: Option<u64>,
 }
 
@@ -143,6 +147,7 @@ impl StateRef<'_> {
             on_plane: self.on_plane.to_vec(),
             h0: self.h0.to_vec(),
             deformation: self.deformation.to_vec(),
+            cell_extent0: self.cell_extent0.to_vec(),
             energies_live_since: self.energies_live_since,
         }
     }
@@ -183,6 +188,7 @@ impl Simulation {
             on_plane: &self.on_plane,
             h0: &self.h0,
             deformation: &self.deformation,
+            cell_extent0: &self.cell_extent0,
             energies_live_since: self.energies_live_since,
         }
     }
@@ -255,11 +261,15 @@ impl Simulation {
             )));
         }
         let stretch = if self.options.h_follows_stretch { n } else { 0 };
-        if s.h0.len() != stretch || s.deformation.len() != stretch {
+        let tracked = if self.tracks_deformation() { n } else { 0 };
+        let cells = if self.carries_cell() { n } else { 0 };
+        if s.h0.len() != stretch || s.deformation.len() != tracked || s.cell_extent0.len() != cells
+        {
             return Err(SolverError::BadSetup(format!(
-                "state has {} initial half-widths and {} deformation gradients, the setup {stretch}",
+                "state has {} initial half-widths, {} deformation gradients and {} contact cells, the setup {stretch}, {tracked} and {cells}",
                 s.h0.len(),
-                s.deformation.len()
+                s.deformation.len(),
+                s.cell_extent0.len()
             )));
         }
         if s.planes.len() != self.planes.len() {
@@ -371,6 +381,7 @@ impl Simulation {
         self.on_plane.sort_unstable();
         self.h0 = s.h0;
         self.deformation = s.deformation;
+        self.cell_extent0 = s.cell_extent0;
         self.energies_live_since = s.energies_live_since;
         self.sync_ghosts();
         // the boxes are recomputed from the positions at the start of every geometry update
