@@ -14,20 +14,11 @@ use fvpm_core::solver::state::SolverState;
 fn tiny(half: bool) -> case::Case {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
     let text = std::fs::read_to_string(path).expect("cases/scratch.toml");
-    let overrides: Vec<String> = [
-        "specimen.finest_spacing=80e-6",
-        "specimen.refined_radius=250e-6",
-        "specimen.total_radius=0.5e-3",
-        "specimen.scratch_length=0.6e-3",
-        "indenter.start_x=0.15e-3",
-        "indenter.slide_distance=0.2e-3",
-        "indenter.depth=30e-6",
-        "output.force_interval=0.0",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("specimen.half={half}")])
-    .collect();
+    let overrides: Vec<String> = fvpm_tests::tiny_scratch_overrides()
+        .into_iter()
+        .chain(["output.force_interval=0.0".to_string()])
+        .chain([format!("specimen.half={half}")])
+        .collect();
     case::parse(&text, "cases/scratch.toml", &overrides)
         .expect("tiny case")
         .0

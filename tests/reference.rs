@@ -248,3 +248,19 @@ pub fn lattice(n: usize, dx: f64, h: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
     let hs = vec![h; x.len()];
     (x, hs)
 }
+
+/// `--set` items of the seed case on an 866-particle specimen (a descent to 30 µm, a slide
+/// of 1 R): the tiny scratch run of the tests.
+pub fn tiny_scratch_overrides() -> Vec<String> {
+    [
+        "specimen.finest_spacing=80e-6",
+        "specimen.refined_radius=250e-6",
+        "specimen.total_radius=0.5e-3",
+        "specimen.scratch_length=0.6e-3",
+        "indenter.start_x=0.15e-3",
+        "indenter.slide_distance=0.2e-3",
+        "indenter.depth=30e-6",
+    ]
+    .map(String::from)
+    .to_vec()
+}

@@ -3,8 +3,9 @@
 //! `fvpm CASE.toml` (or `fvpm run CASE.toml`) runs a case (a scratch case, or a general
 //! scene with `scene = "general"`) and writes its outputs;
 //! `fvpm check CASE.toml` validates it and prints what it implies; `fvpm resume
-//! DIR/checkpoint.h5` continues a run from its checkpoint. Exit codes: 0 done,
-//! 2 bad input, 3 numerical instability, 1 other errors.
+//! DIR/checkpoint.h5` continues a run from its checkpoint; `fvpm plot OUT_DIR` redraws the
+//! pictures of a finished run from its files. Exit codes: 0 done, 2 bad input,
+//! 3 numerical instability, 1 other errors.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -62,6 +63,40 @@ enum Command {
     /// the checkpoint's folder unless --out is given. --set is not allowed: the case is the
     /// checkpoint's.
     Resume { checkpoint: PathBuf },
+    /// Redraw the pictures of a finished run from the files in its output folder
+    /// (forces.png, topography.png and profile.png of a scratch run, history.png of a
+    /// general run), e.g. with other limits; prints the time spent drawing.
+    Plot {
+        dir: PathBuf,
+        /// x-axis range: the sliding distance and x of a scratch run (mm), the time of a
+        /// general run (µs), e.g. --xlim 0.5,1.5.
+        #[arg(long, value_name = "A,B", value_parser = parse_range, allow_hyphen_values = true)]
+        xlim: Option<[f64; 2]>,
+        /// Height range above the undeformed level (µm): the colour scale of
+        /// topography.png and the height axis of profile.png, e.g. --zlim -40,10.
+        #[arg(long, value_name = "A,B", value_parser = parse_range, allow_hyphen_values = true)]
+        zlim: Option<[f64; 2]>,
+    },
+}
+
+/// `a,b` with a < b, both finite.
+fn parse_range(s: &str) -> std::result::Result<[f64; 2], String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("`{s}`: expected two numbers a,b"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("`{v}` is not a finite number"))
+    };
+    let (a, b) = (num(a)?, num(b)?);
+    if a < b {
+        Ok([a, b])
+    } else {
+        Err(format!("`{s}`: the first number must be below the second"))
+    }
 }
 
 /// What the command line asks for.
@@ -86,10 +121,23 @@ where
             return code;
         }
     };
+    if let Some(Command::Plot { dir, xlim, zlim }) = &cli.command {
+        let c = &cli.common;
+        if !c.set.is_empty() || c.out.is_some() {
+            eprintln!("fvpm: plot redraws the pictures in the run's own folder: --set and --out are not allowed");
+            return EXIT_BAD_INPUT;
+        }
+        let limits = fvpm_core::plot::Limits {
+            x_mm: *xlim,
+            z_um: *zlim,
+        };
+        return plot(dir, &limits, c.quiet);
+    }
     let (action, path) = match (&cli.command, &cli.case) {
         (Some(Command::Run { case }), _) => (Action::Run, case.clone()),
         (Some(Command::Check { case }), _) => (Action::Check, case.clone()),
         (Some(Command::Resume { checkpoint }), _) => (Action::Resume, checkpoint.clone()),
+        (Some(Command::Plot { .. }), _) => unreachable!("handled above"),
         (None, Some(case)) => (Action::Run, case.clone()),
         (None, None) => {
             eprintln!("fvpm: give a case file, e.g. `fvpm cases/scratch.toml` (see --help)");
@@ -138,6 +186,36 @@ where
         Err(e) => {
             eprintln!("fvpm: {e:#}");
             1
+        }
+    }
+}
+
+/// `fvpm plot`: redraw, and say what was written and how long the drawing took.
+fn plot(dir: &Path, limits: &fvpm_core::plot::Limits, quiet: bool) -> i32 {
+    let t0 = Instant::now();
+    match fvpm_core::plot::redraw(dir, limits) {
+        Ok(files) => {
+            if !quiet {
+                let names: Vec<String> = files
+                    .iter()
+                    .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+                    .collect();
+                println!(
+                    "fvpm: drew {} in {:.3} s → {}",
+                    names.join(", "),
+                    t0.elapsed().as_secs_f64(),
+                    dir.display()
+                );
+            }
+            0
+        }
+        Err(e) => {
+            eprintln!("fvpm: plot: {e}");
+            if e.is_input() {
+                EXIT_BAD_INPUT
+            } else {
+                1
+            }
         }
     }
 }

@@ -223,7 +223,7 @@ fn check_whole(dir: &Path) -> Vec<String> {
                     }
                 }
             }
-            "topography.png" => {
+            "forces.png" | "topography.png" | "profile.png" => {
                 let b = std::fs::read(&path).unwrap();
                 assert!(b.starts_with(b"\x89PNG\r\n\x1a\n"), "{name} header");
                 assert!(b.ends_with(&[0xAE, 0x42, 0x60, 0x82]), "{name} is cut");
@@ -379,7 +379,13 @@ fn general_cases_run_and_the_bad_one_exits_2() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    for f in ["case.toml", "history.csv", "summary.json", "particles.xdmf"] {
+    for f in [
+        "case.toml",
+        "history.csv",
+        "summary.json",
+        "particles.xdmf",
+        "history.png",
+    ] {
         assert!(dir.join(f).is_file(), "{f}");
     }
     let xdmf = read(&dir.join("particles.xdmf"));
@@ -410,6 +416,58 @@ fn general_cases_run_and_the_bad_one_exits_2() {
         );
         assert!(!dir.exists(), "a bad case writes nothing");
     }
+}
+
+#[test]
+fn plot_redraws_a_finished_run_and_names_a_bad_file() {
+    let dir = fresh_dir("plot");
+    run_ok(&run_args(&tiny(0.0, 0.0)), &dir, None);
+    let pictures = ["forces.png", "topography.png", "profile.png"];
+    for f in pictures {
+        std::fs::remove_file(dir.join(f)).unwrap();
+    }
+    let plot = |extra: &[&str]| {
+        let mut c = Command::new(FVPM);
+        c.arg("plot").arg(&dir).args(extra);
+        c.output().unwrap()
+    };
+    let o = plot(&["--xlim", "-0.05,0.1", "--zlim", "-20,5"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("forces.png, topography.png, profile.png in "),
+        "{out}"
+    );
+    for f in pictures {
+        assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 5_000, "{f}");
+    }
+    // bad limits and a damaged file: exit 2, the message names the file and the line
+    assert_eq!(plot(&["--xlim", "2,1"]).status.code(), Some(2));
+    std::fs::write(
+        dir.join("forces.csv"),
+        "t_s,x_m,y_m,z_m,normal_N,tangential_N,lateral_N\n1,2,x,4,5,6,7\n",
+    )
+    .unwrap();
+    let o = plot(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("forces.csv: line 2: `x` is not a number"),
+        "{err}"
+    );
+    let o = Command::new(FVPM)
+        .arg("plot")
+        .arg(dir.join("none"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("none"), "{err}");
 }
 
 fn general_args(file: &str, sets: &[&str]) -> Vec<String> {

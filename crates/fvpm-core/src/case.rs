@@ -79,6 +79,8 @@ pub struct Output {
     pub topography_resolution: f64,
     /// Interval between checkpoints (s); 0 writes none.
     pub checkpoint_interval: f64,
+    /// Draw the pictures of the results (forces.png, topography.png, profile.png).
+    pub plots: bool,
 }
 
 impl Default for Output {
@@ -89,6 +91,7 @@ impl Default for Output {
             snapshot_interval: 0.0,
             topography_resolution: 0.5,
             checkpoint_interval: 0.0,
+            plots: true,
         }
     }
 }

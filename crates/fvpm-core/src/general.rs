@@ -72,6 +72,8 @@ pub struct GeneralOutput {
     pub snapshot_interval: f64,
     /// Interval between checkpoints (s); 0 writes none.
     pub checkpoint_interval: f64,
+    /// Draw the pictures of the results (history.png).
+    pub plots: bool,
 }
 
 impl Default for GeneralOutput {
@@ -81,6 +83,7 @@ impl Default for GeneralOutput {
             interval: 0.0,
             snapshot_interval: 0.0,
             checkpoint_interval: 0.0,
+            plots: true,
         }
     }
 }

@@ -22,7 +22,9 @@
 //! - [`run`]: the one driver of every case ([`run::Run`]: `step_toward`, probes), its
 //!   output schedule and files ([`run::outputs`]), summary and checkpoints.
 //! - [`post`]: post-processing on a run's particles (the residual topography).
-//! - [`io`]: atomic writes and the PNG encoder; `h5` (private): HDF5 plumbing;
+//! - `plot` (cargo feature `plots`, on by default): the PNG pictures of a run's results,
+//!   drawn at its end or redrawn from its files (`fvpm plot`).
+//! - [`io`]: atomic writes; `h5` (private): HDF5 plumbing;
 //!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar (plain data, no run).
 //! - [`taylor`]: the Taylor impact benchmark (copper bar on a rigid frictionless wall).
 
@@ -36,6 +38,8 @@ pub(crate) mod h5;
 pub mod io;
 pub mod material;
 pub mod neighbours;
+#[cfg(feature = "plots")]
+pub mod plot;
 pub mod post;
 pub mod recipe;
 pub mod run;

@@ -96,6 +96,7 @@ pub fn lower_scratch(c: &Case, surface_z: f64) -> GeneralCase {
             interval: c.output.force_interval,
             snapshot_interval: c.output.snapshot_interval,
             checkpoint_interval: c.output.checkpoint_interval,
+            plots: c.output.plots,
         },
         bodies: vec![Body {
             name: "specimen".into(),

@@ -190,19 +190,22 @@ impl Topography {
 
     /// Groove depth, width, pile-up and crest distance of a profile around y = 0.
     pub fn groove(profile: &[(f64, f64)], level: f64) -> Groove {
+        Self::groove_marks(profile, level).map_or_else(Groove::default, |m| m.groove(level))
+    }
+
+    /// Where the groove metrics of a profile are read (None if no point has a height):
+    /// the bottom, the crossings of the reference level on each side of it and the
+    /// highest point on each side.
+    pub fn groove_marks(profile: &[(f64, f64)], level: f64) -> Option<GrooveMarks> {
         let valid: Vec<(f64, f64)> = profile
             .iter()
             .cloned()
             .filter(|p| p.1.is_finite())
             .collect();
-        if valid.is_empty() {
-            return Groove::default();
-        }
-        let (imin, &(ymin, zmin)) = valid
+        let (imin, &bottom) = valid
             .iter()
             .enumerate()
-            .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
-            .unwrap();
+            .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))?;
         // width at the reference level: walk outwards from the bottom
         let cross = |dir: isize| -> f64 {
             let mut k = imin as isize;
@@ -216,7 +219,6 @@ impl Topography {
             }
             valid[k as usize].0
         };
-        let (left, right) = (cross(-1), cross(1));
         let crest = |pred: &dyn Fn(f64) -> bool| -> (f64, f64) {
             valid
                 .iter()
@@ -226,13 +228,39 @@ impl Topography {
                     |a, p| if p.1 > a.1 { *p } else { a },
                 )
         };
-        let cl = crest(&|y| y < ymin);
-        let cr = crest(&|y| y > ymin);
+        Some(GrooveMarks {
+            bottom,
+            left_y: cross(-1),
+            right_y: cross(1),
+            crest_left: crest(&|y| y < bottom.0),
+            crest_right: crest(&|y| y > bottom.0),
+        })
+    }
+}
+
+/// The points of a cross-section that give its [`Groove`] (m): (y, z) pairs and the
+/// y of the level crossings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GrooveMarks {
+    /// The lowest point.
+    pub bottom: (f64, f64),
+    /// The reference level's crossings left and right of the bottom (the ends of the
+    /// profile if it never comes back up).
+    pub left_y: f64,
+    pub right_y: f64,
+    /// The highest point on each side of the bottom.
+    pub crest_left: (f64, f64),
+    pub crest_right: (f64, f64),
+}
+
+impl GrooveMarks {
+    /// The metrics, with heights from `level`.
+    pub fn groove(&self, level: f64) -> Groove {
         Groove {
-            depth_m: level - zmin,
-            width_m: right - left,
-            pileup_m: cl.1.max(cr.1) - level,
-            crest_distance_m: cr.0 - cl.0,
+            depth_m: level - self.bottom.1,
+            width_m: self.right_y - self.left_y,
+            pileup_m: self.crest_left.1.max(self.crest_right.1) - level,
+            crest_distance_m: self.crest_right.0 - self.crest_left.0,
         }
     }
 }
@@ -265,23 +293,4 @@ pub fn profile_csv(p: &[(f64, f64)]) -> String {
         s.push_str(&format!("{y:.6e},{z:.6e}\n"));
     }
     s
-}
-
-/// The height map as an 8-bit grey PNG, heights scaled from `lo` (black) to `hi` (white).
-pub fn topography_png(t: &Topography, lo: f64, hi: f64) -> Vec<u8> {
-    let (w, h) = (t.nx, t.ny);
-    let mut raw = Vec::with_capacity((w + 1) * h);
-    for row in (0..h).rev() {
-        raw.push(0u8); // filter: none
-        for ix in 0..w {
-            let z = t.z[row * w + ix];
-            let v = if z.is_finite() && hi > lo {
-                (((z - lo) / (hi - lo)).clamp(0.0, 1.0) * 255.0).round() as u8
-            } else {
-                0
-            };
-            raw.push(v);
-        }
-    }
-    crate::io::png_grey(w as u32, h as u32, &raw)
 }

@@ -73,6 +73,8 @@ pub struct OutputPlan {
     pub snapshot_interval: f64,
     /// s between checkpoints (0: none).
     pub checkpoint_interval: f64,
+    /// Draw the pictures of the results.
+    pub plots: bool,
 }
 
 /// A run in progress.
@@ -150,6 +152,7 @@ impl Run {
             dir: o.dir.clone(),
             snapshot_interval: o.snapshot_interval,
             checkpoint_interval: o.checkpoint_interval,
+            plots: o.plots,
         };
         let interval = o.interval;
         let mut run = Self::assemble(case, built, text, file, output)?;
@@ -190,6 +193,7 @@ impl Run {
             dir: o.dir.clone(),
             snapshot_interval: o.snapshot_interval,
             checkpoint_interval: o.checkpoint_interval,
+            plots: o.plots,
         };
         let mut run = Self::assemble(scene, built, text, file, output)?;
         run.specimen = Some(stats);

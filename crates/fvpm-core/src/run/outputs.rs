@@ -7,8 +7,9 @@
 //!   ([`super::checkpoint`]);
 //! * at the end, the probes' files — `forces.csv` (a scratch recipe's indenter) or
 //!   `forces_tool{k}.csv` (each tool of a general scene), `history.csv` (a general scene) —
-//!   a scratch recipe's residual topography (`topography.csv`, `topography.png`,
-//!   `profile.csv` at mid-slide), and `summary.json` ([`super::summary`]).
+//!   a scratch recipe's residual topography (`topography.csv`, `profile.csv` at
+//!   mid-slide), `summary.json` ([`super::summary`]), and the pictures (`forces.png`,
+//!   `topography.png`, `profile.png`, or a general run's `history.png`: [`crate::plot`]).
 
 use std::path::Path;
 
@@ -17,9 +18,7 @@ use super::schedule::{Outputs, CHECKPOINT_NAME};
 use super::summary::{self, Summary};
 use super::{checkpoint, Run};
 use crate::io::{self, write_atomic};
-use crate::post::topography::{
-    profile_csv, topography, topography_csv, topography_png, Topography,
-};
+use crate::post::topography::{profile_csv, topography, topography_csv, Topography};
 use crate::snapshot::Series;
 
 impl Outputs {
@@ -145,26 +144,24 @@ pub fn write_results(
         let csv = h.csv(run.sim.tools.len());
         write_atomic(&dir.join("history.csv"), csv.as_bytes())?;
     }
-    let mut groove = None;
+    let (mut groove, mut surface) = (None, None);
     if let (Some(s), Some(topo)) = (&run.scratch, residual_topography(run)) {
-        let level = s.initial_level;
-        let ind = &s.indenter;
-        let prof = topo.profile_at(ind.start_x + 0.5 * ind.slide_distance);
-        groove = Some(Topography::groove(&prof, level));
+        let prof = topo.profile_at(summary::profile_x(&s.indenter));
+        groove = Some(Topography::groove(&prof, s.initial_level));
         write_atomic(
             &dir.join("topography.csv"),
             topography_csv(&topo).as_bytes(),
         )?;
         write_atomic(&dir.join("profile.csv"), profile_csv(&prof).as_bytes())?;
-        let span = ind.depth.max(1e-9);
-        write_atomic(
-            &dir.join("topography.png"),
-            &topography_png(&topo, level - 1.2 * span, level + 0.6 * span),
-        )?;
+        surface = Some((topo, prof));
     }
     series.write_shot(&run.shot(), &run.text)?;
     let s = summary::summary(run, groove, wall, rayon::current_num_threads(), error);
     let json = serde_json::to_string_pretty(&s).map_err(std::io::Error::other)?;
     write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    #[cfg(feature = "plots")]
+    crate::plot::write_run(dir, run, surface).map_err(std::io::Error::other)?;
+    #[cfg(not(feature = "plots"))]
+    drop(surface);
     Ok(s)
 }

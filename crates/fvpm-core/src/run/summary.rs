@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::probes::{ForceRecord, HistoryRecord, ToolLoads};
 use super::Run;
+use crate::case::Indenter;
 use crate::post::topography::Groove;
 use crate::solver::Energies;
 
@@ -55,6 +56,15 @@ pub struct ScratchSummary {
     pub pileup_height_m: f64,
     pub crest_distance_m: f64,
     pub max_penetration_fraction: f64,
+    /// Start of the slide (s): the end of the descent and the dwell.
+    pub slide_start_s: f64,
+    pub slide_speed_m_s: f64,
+    /// The loads above are averaged over the rows with t in this window (s).
+    pub averaging_window_s: [f64; 2],
+    /// The undeformed surface level, from which the groove is measured (m).
+    pub reference_level_m: f64,
+    /// x of the cross-section profile.csv (m).
+    pub profile_x_m: f64,
 }
 
 /// A general scene's keys of its earlier layout.
@@ -97,13 +107,45 @@ pub struct Summary {
     pub error: Option<String>,
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+/// Mean and (population) standard deviation of `v`; NaN for none.
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {
         return (f64::NAN, f64::NAN);
     }
     let m = v.iter().sum::<f64>() / v.len() as f64;
     let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
     (m, var.sqrt())
+}
+
+/// Start of the slide (s).
+pub fn slide_start(ind: &Indenter) -> f64 {
+    ind.descent_time() + ind.dwell
+}
+
+/// The window over which the loads are averaged: the middle half of the slide (s).
+pub fn averaging_window(ind: &Indenter) -> [f64; 2] {
+    let (t0, t_slide) = (slide_start(ind), ind.slide_distance / ind.slide_speed);
+    [t0 + 0.25 * t_slide, t0 + 0.75 * t_slide]
+}
+
+/// x of the mid-slide cross-section (m).
+pub fn profile_x(ind: &Indenter) -> f64 {
+    ind.start_x + 0.5 * ind.slide_distance
+}
+
+/// Mean and standard deviation of (L, F, lateral) over the rows with t in `window`
+/// (both ends included): the loads of summary.json and the lines of forces.png.
+pub fn window_loads(records: &[ForceRecord], window: [f64; 2]) -> [(f64, f64); 3] {
+    let mid: Vec<&ForceRecord> = records
+        .iter()
+        .filter(|r| r.t_s >= window[0] && r.t_s <= window[1])
+        .collect();
+    let of = |f: fn(&ForceRecord) -> f64| mean_std(&mid.iter().map(|r| f(r)).collect::<Vec<_>>());
+    [
+        of(|r| r.normal_n),
+        of(|r| r.tangential_n),
+        of(|r| r.lateral_n),
+    ]
 }
 
 /// The summary of a run; `groove` is a scratch recipe's residual groove.
@@ -120,16 +162,9 @@ pub fn summary(
     let scratch = run.scratch.as_ref().map(|s| {
         let ind = &s.indenter;
         let records: &[ForceRecord] = run.indenter_loads().map_or(&[], |t| &t.rows);
-        let t_slide0 = ind.descent_time() + ind.dwell;
-        let t_slide = ind.slide_distance / ind.slide_speed;
-        let (a, b) = (t_slide0 + 0.25 * t_slide, t_slide0 + 0.75 * t_slide);
-        let mid: Vec<&ForceRecord> = records
-            .iter()
-            .filter(|r| r.t_s >= a && r.t_s <= b)
-            .collect();
-        let (ln, ls) = mean_std(&mid.iter().map(|r| r.normal_n).collect::<Vec<_>>());
-        let (tn, ts) = mean_std(&mid.iter().map(|r| r.tangential_n).collect::<Vec<_>>());
-        let (yn, ys) = mean_std(&mid.iter().map(|r| r.lateral_n).collect::<Vec<_>>());
+        let t_slide0 = slide_start(ind);
+        let window = averaging_window(ind);
+        let [(ln, ls), (tn, ts), (yn, ys)] = window_loads(records, window);
         let peak = records
             .iter()
             .filter(|r| r.t_s <= t_slide0)
@@ -156,6 +191,11 @@ pub fn summary(
                 .penetration
                 .as_ref()
                 .map_or(0.0, |p| p.fraction()),
+            slide_start_s: t_slide0,
+            slide_speed_m_s: ind.slide_speed,
+            averaging_window_s: window,
+            reference_level_m: s.initial_level,
+            profile_x_m: profile_x(ind),
         }
     });
     let general = run.scratch.is_none().then(|| GeneralSummary {

@@ -1,0 +1,594 @@
+//! The pictures, one function each, from plain data to PNG bytes.
+
+use std::iter::once;
+use std::sync::OnceLock;
+
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+use super::colour::viridis;
+use super::{HistoryData, Limits, PlotError, ScratchData};
+
+/// DejaVu Sans, bundled (licence: assets/fonts/LICENSE-DejaVu.txt).
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+/// The family plotters asks for by default, served by the bundled font.
+const FAMILY: &str = "sans-serif";
+
+/// Series colours (the usual ten-colour qualitative palette of plotting tools).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+const COPPER: RGBColor = RGBColor(184, 115, 51);
+const GRID: RGBColor = RGBColor(225, 225, 225);
+
+type Drawn = Result<(), Box<dyn std::error::Error>>;
+type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+fn fonts() -> Result<(), PlotError> {
+    static LOADED: OnceLock<bool> = OnceLock::new();
+    if *LOADED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok()) {
+        Ok(())
+    } else {
+        Err(PlotError::Draw {
+            picture: "any picture".into(),
+            why: "the bundled font DejaVu Sans does not load".into(),
+        })
+    }
+}
+
+/// Draw with `f` on a white canvas of `size` pixels and encode it as an 8-bit RGB PNG.
+fn render(
+    picture: &str,
+    size: (u32, u32),
+    f: impl FnOnce(&Area<'_>) -> Drawn,
+) -> Result<Vec<u8>, PlotError> {
+    fonts()?;
+    let failed = |why: String| PlotError::Draw {
+        picture: picture.to_string(),
+        why,
+    };
+    let (w, h) = size;
+    let mut rgb = vec![255u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| failed(e.to_string()))?;
+        f(&root).map_err(|e| failed(e.to_string()))?;
+        root.present().map_err(|e| failed(e.to_string()))?;
+    }
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Default);
+        enc.set_filter(png::FilterType::Sub);
+        let mut writer = enc.write_header().map_err(|e| failed(e.to_string()))?;
+        writer
+            .write_image_data(&rgb)
+            .map_err(|e| failed(e.to_string()))?;
+    }
+    Ok(png_bytes)
+}
+
+/// [lo, hi] of the finite values, widened by `pad` of the span on each side (and to a
+/// non-empty range); `given` wins.
+fn range(values: impl Iterator<Item = f64>, pad: f64, given: Option<[f64; 2]>) -> (f64, f64) {
+    if let Some([a, b]) = given {
+        return (a, b);
+    }
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = if hi > lo {
+        hi - lo
+    } else {
+        lo.abs().max(1.0) * 1e-3
+    };
+    (lo - pad * span, hi + pad * span)
+}
+
+/// A tick label with `digits` decimals, never "-0.0".
+fn tick(v: f64, digits: usize) -> String {
+    let s = format!("{v:.digits$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// Decimals for ticks about `span` / 10 apart.
+fn digits(span: f64) -> usize {
+    (1.0 - (0.1 * span.abs()).log10().floor()).clamp(0.0, 6.0) as usize
+}
+
+fn font(size: u32) -> FontDesc<'static> {
+    (FAMILY, size).into_font()
+}
+
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A label at `at` (chart coordinates), shifted by `shift` pixels.
+fn label(
+    chart: &mut Chart<'_, '_>,
+    text: String,
+    at: (f64, f64),
+    shift: (i32, i32),
+    size: u32,
+    colour: RGBColor,
+) -> Drawn {
+    let element = EmptyElement::at(at) + Text::new(text, shift, font(size).color(&colour));
+    chart.draw_series(once(element))?;
+    Ok(())
+}
+
+/// A chart over `x` × `y` on the whole of `root` with a caption, grid lines and axis
+/// titles: the frame of forces.png and profile.png.
+fn framed<'a, 'b>(
+    root: &'a Area<'b>,
+    caption: String,
+    (x, y): ((f64, f64), (f64, f64)),
+    (x_desc, y_desc): (&str, &str),
+) -> Result<Chart<'a, 'b>, Box<dyn std::error::Error>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, font(24))
+        .margin(18)
+        .x_label_area_size(60)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| tick(*v, digits(x.1 - x.0)))
+        .y_label_formatter(&|v| tick(*v, digits(y.1 - y.0)))
+        .label_style(font(18))
+        .axis_desc_style(font(20))
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(GRID)
+        .draw()?;
+    Ok(chart)
+}
+
+/// forces.png: L, F and the lateral force against the sliding distance; the descent
+/// shaded, the averaging window shaded with each load's mean (dashed) ± std (band), the
+/// numbers of summary.json in the legend.
+pub fn forces_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError> {
+    let s: Vec<f64> = d
+        .forces
+        .iter()
+        .map(|r| 1e3 * d.sliding_distance(r.t_s))
+        .collect();
+    let loads: [(&str, Vec<f64>); 3] = [
+        ("L (normal)", d.forces.iter().map(|r| r.normal_n).collect()),
+        (
+            "F (tangential)",
+            d.forces.iter().map(|r| r.tangential_n).collect(),
+        ),
+        ("lateral", d.forces.iter().map(|r| r.lateral_n).collect()),
+    ];
+    let (x0, x1) = range(s.iter().copied(), 0.0, limits.x_mm);
+    let shown = |k: usize| s[k] >= x0 && s[k] <= x1;
+    let values = loads.iter().flat_map(|(_, v)| {
+        v.iter()
+            .enumerate()
+            .filter(|(k, _)| shown(*k))
+            .map(|(_, x)| *x)
+    });
+    let (y0, y1) = range(values.chain(once(0.0)), 0.08, None);
+    let means = d.mean_lines();
+    let w = d.window_s.map(|t| 1e3 * d.sliding_distance(t));
+    let first = s.iter().copied().fold(0.0, f64::min);
+    let title = if d.title.is_empty() {
+        "Loads on the indenter".to_string()
+    } else {
+        format!("Loads on the indenter: {}", d.title)
+    };
+    render("forces.png", (1200, 720), |root| {
+        let mut chart = framed(
+            root,
+            title,
+            ((x0, x1), (y0, y1)),
+            ("sliding distance (mm)", "load (N)"),
+        )?;
+        if first < 0.0 {
+            let band = [(first.max(x0), y0), (0.0_f64.min(x1), y1)];
+            chart.draw_series(once(Rectangle::new(band, PALETTE[3].mix(0.10).filled())))?;
+            label(
+                &mut chart,
+                "descent".into(),
+                (first.max(x0), y1),
+                (4, 6),
+                17,
+                PALETTE[3],
+            )?;
+        }
+        let window = [(w[0], y0), (w[1], y1)];
+        chart.draw_series(once(Rectangle::new(window, BLACK.mix(0.06).filled())))?;
+        label(
+            &mut chart,
+            "averaging window (mean ± std)".into(),
+            (w[0], y1),
+            (6, 6),
+            17,
+            RGBColor(80, 80, 80),
+        )?;
+        for (k, &(m, sd)) in means.iter().enumerate() {
+            if m.is_finite() && sd.is_finite() {
+                let band = [(w[0], m - sd), (w[1], m + sd)];
+                chart.draw_series(once(Rectangle::new(band, PALETTE[k].mix(0.22).filled())))?;
+            }
+        }
+        for (k, (name, v)) in loads.iter().enumerate() {
+            let colour = PALETTE[k];
+            let (m, sd) = means[k];
+            chart
+                .draw_series(LineSeries::new(
+                    s.iter().copied().zip(v.iter().copied()),
+                    colour.stroke_width(2),
+                ))?
+                .label(format!("{name}: {m:.3} ± {sd:.3} N"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+                });
+        }
+        for (k, &(m, _)) in means.iter().enumerate() {
+            if m.is_finite() {
+                chart.draw_series(DashedLineSeries::new(
+                    vec![(w[0], m), (w[1], m)],
+                    12,
+                    6,
+                    PALETTE[k].stroke_width(3),
+                ))?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(font(18))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .draw()?;
+        Ok(())
+    })
+}
+
+/// topography.png: the residual height map (µm above the undeformed level, x and y in
+/// mm at the same scale) with a colour bar and the mid-slide cross-section marked.
+pub fn topography_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError> {
+    let t = &d.topography;
+    let dx = 1e3 * t.dx;
+    let (gx0, gx1) = (1e3 * t.x0 - 0.5 * dx, 1e3 * t.x0 + (t.nx as f64 - 0.5) * dx);
+    let (gy0, gy1) = (1e3 * t.y0 - 0.5 * dx, 1e3 * t.y0 + (t.ny as f64 - 0.5) * dx);
+    let (x0, x1) = limits.x_mm.map_or((gx0, gx1), |[a, b]| (a, b));
+    let heights: Vec<f64> = t.z.iter().map(|z| 1e6 * (z - d.level_m)).collect();
+    let (lo, hi) = range(heights.iter().copied(), 0.0, limits.z_um);
+    // the map's plotting area at one scale for x and y
+    let (width, bar, left, bottom, top) = (1400u32, 190u32, 80u32, 64u32, 66u32);
+    let plot_w = (width - bar - left - 20) as f64;
+    let plot_h = (plot_w * (gy1 - gy0) / (x1 - x0).abs().max(1e-12)).clamp(160.0, 1100.0) as u32;
+    let height = plot_h + top + bottom;
+    let profile_x = 1e3 * d.profile_x_m;
+    let colour_of = |h: f64| {
+        if h.is_finite() {
+            let [r, g, b] = viridis((h - lo) / (hi - lo));
+            RGBColor(r, g, b)
+        } else {
+            RGBColor(200, 200, 200)
+        }
+    };
+    render("topography.png", (width, height), |root| {
+        let (map, side) = root.split_horizontally(width - bar);
+        let mut chart = ChartBuilder::on(&map)
+            .caption(
+                "Residual topography: height above the undeformed level",
+                font(24),
+            )
+            .margin_top(10)
+            .margin_right(20)
+            .x_label_area_size(bottom)
+            .y_label_area_size(left)
+            .build_cartesian_2d(x0..x1, gy0..gy1)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x along the scratch (mm)")
+            .y_desc("y (mm)")
+            .x_label_formatter(&|v| tick(*v, digits(x1 - x0)))
+            .y_label_formatter(&|v| tick(*v, digits(gy1 - gy0)))
+            .label_style(font(17))
+            .axis_desc_style(font(19))
+            .draw()?;
+        let cells = (0..t.ny).flat_map(|iy| (0..t.nx).map(move |ix| (ix, iy)));
+        chart.draw_series(
+            cells
+                .map(|(ix, iy)| {
+                    let (x, y) = (1e3 * t.x0 + ix as f64 * dx, 1e3 * t.y0 + iy as f64 * dx);
+                    (x, y, heights[iy * t.nx + ix])
+                })
+                .filter(|&(x, _, _)| x + 0.5 * dx >= x0.min(x1) && x - 0.5 * dx <= x0.max(x1))
+                .map(|(x, y, h)| {
+                    let cell = [(x - 0.5 * dx, y - 0.5 * dx), (x + 0.5 * dx, y + 0.5 * dx)];
+                    Rectangle::new(cell, colour_of(h).filled())
+                }),
+        )?;
+        chart.draw_series(DashedLineSeries::new(
+            vec![(profile_x, gy0), (profile_x, gy1)],
+            10,
+            6,
+            WHITE.stroke_width(2),
+        ))?;
+        label(
+            &mut chart,
+            "cross-section (profile.png)".into(),
+            (profile_x, gy1),
+            (6, 4),
+            16,
+            WHITE,
+        )?;
+        // the colour bar, its scale on the right
+        let mut scale = ChartBuilder::on(&side)
+            .margin_top(top)
+            .margin_bottom(bottom)
+            .margin_left(10)
+            .margin_right(10)
+            .right_y_label_area_size(110)
+            .build_cartesian_2d(0.0..1.0, lo..hi)?
+            .set_secondary_coord(0.0..1.0, lo..hi);
+        let steps = 256;
+        scale.draw_series((0..steps).map(|k| {
+            let (a, b) = (
+                lo + (hi - lo) * k as f64 / steps as f64,
+                lo + (hi - lo) * (k + 1) as f64 / steps as f64,
+            );
+            Rectangle::new([(0.0, a), (1.0, b)], colour_of(0.5 * (a + b)).filled())
+        }))?;
+        scale
+            .configure_secondary_axes()
+            .y_desc("height (µm)")
+            .y_label_formatter(&|v| tick(*v, digits(hi - lo)))
+            .label_style(font(17))
+            .axis_desc_style(font(19))
+            .draw()?;
+        Ok(())
+    })
+}
+
+/// profile.png: the mid-slide cross-section as a profilometer report: the undeformed
+/// level, and the groove depth, width and pile-up of summary.json drawn where they are
+/// read.
+pub fn profile_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError> {
+    let level = d.level_m;
+    let pts: Vec<(f64, f64)> = d
+        .profile
+        .iter()
+        .filter(|p| p.1.is_finite())
+        .map(|&(y, z)| (1e6 * y, 1e6 * (z - level)))
+        .collect();
+    let (x0, x1) = range(pts.iter().map(|p| p.0), 0.0, None);
+    let (z0, z1) = range(pts.iter().map(|p| p.1).chain(once(0.0)), 0.25, limits.z_um);
+    let marks = d.groove_marks();
+    let title = format!(
+        "Cross-section at x = {:.3} mm (mid-slide), heights from the undeformed level",
+        1e3 * d.profile_x_m
+    );
+    render("profile.png", (1200, 650), |root| {
+        let mut chart = framed(
+            root,
+            title,
+            ((x0, x1), (z0, z1)),
+            ("y across the scratch (µm)", "height (µm)"),
+        )?;
+        chart.draw_series(
+            AreaSeries::new(pts.iter().copied(), z0, COPPER.mix(0.30))
+                .border_style(COPPER.stroke_width(3)),
+        )?;
+        chart.draw_series(DashedLineSeries::new(
+            vec![(x0, 0.0), (x1, 0.0)],
+            10,
+            6,
+            BLACK.mix(0.6).stroke_width(2),
+        ))?;
+        label(
+            &mut chart,
+            "undeformed level".into(),
+            (x0, 0.0),
+            (8, -24),
+            17,
+            RGBColor(60, 60, 60),
+        )?;
+        let Some(m) = marks else {
+            return Ok(());
+        };
+        let g = m.groove(level);
+        let um = |v: f64| 1e6 * v;
+        // depth: from the level down to the bottom
+        let (yb, zb) = (um(m.bottom.0), um(m.bottom.1 - level));
+        let depth_colour = PALETTE[0];
+        chart.draw_series(LineSeries::new(
+            vec![(yb, 0.0), (yb, zb)],
+            depth_colour.stroke_width(3),
+        ))?;
+        chart.draw_series(once(Circle::new((yb, zb), 5, depth_colour.filled())))?;
+        label(
+            &mut chart,
+            format!("depth {:.2} µm", um(g.depth_m)),
+            (yb, zb),
+            (10, 4),
+            18,
+            depth_colour,
+        )?;
+        // width: between the crossings of the level
+        let (yl, yr) = (um(m.left_y), um(m.right_y));
+        let width_colour = PALETTE[3];
+        let tick = 0.03 * (z1 - z0);
+        for y in [yl, yr] {
+            chart.draw_series(LineSeries::new(
+                vec![(y, -tick), (y, tick)],
+                width_colour.stroke_width(3),
+            ))?;
+        }
+        chart.draw_series(LineSeries::new(
+            vec![(yl, 0.0), (yr, 0.0)],
+            width_colour.stroke_width(3),
+        ))?;
+        label(
+            &mut chart,
+            format!("width {:.1} µm", um(g.width_m)),
+            (yr, 0.0),
+            (10, 8),
+            18,
+            width_colour,
+        )?;
+        // pile-up: the higher crest above the level
+        let pile_colour = PALETTE[2];
+        let crest = if m.crest_left.1 >= m.crest_right.1 {
+            m.crest_left
+        } else {
+            m.crest_right
+        };
+        let zc = um(crest.1 - level);
+        chart.draw_series(DashedLineSeries::new(
+            vec![(um(m.crest_left.0), zc), (um(m.crest_right.0), zc)],
+            8,
+            5,
+            pile_colour.stroke_width(2),
+        ))?;
+        for c in [m.crest_left, m.crest_right] {
+            chart.draw_series(once(Circle::new(
+                (um(c.0), um(c.1 - level)),
+                5,
+                pile_colour.filled(),
+            )))?;
+        }
+        label(
+            &mut chart,
+            format!(
+                "pile-up {:.2} µm, crests {:.1} µm apart",
+                um(g.pileup_m),
+                um(g.crest_distance_m)
+            ),
+            (um(crest.0), zc),
+            (10, -28),
+            18,
+            pile_colour,
+        )?;
+        Ok(())
+    })
+}
+
+/// history.png: a general run's energies and, if it has tools, the tools' force
+/// components against time (µs).
+pub fn history_png(d: &HistoryData, limits: &Limits) -> Result<Vec<u8>, PlotError> {
+    let t = &d.table;
+    let time: Vec<f64> = t.column(t.index("t_s")?).iter().map(|v| 1e6 * v).collect();
+    let named = |names: Vec<String>| -> Vec<(String, Vec<f64>)> {
+        names
+            .into_iter()
+            .filter_map(|n| t.index(&n).ok().map(|k| (n, t.column(k))))
+            .collect()
+    };
+    let energies = named(
+        t.header
+            .iter()
+            .filter(|h| h.ends_with("_J"))
+            .cloned()
+            .collect(),
+    );
+    let forces = named(
+        t.header
+            .iter()
+            .filter(|h| h.starts_with("tool") && h.ends_with("_N"))
+            .cloned()
+            .collect(),
+    );
+    let (x0, x1) = range(time.iter().copied(), 0.0, limits.x_mm);
+    let height = if forces.is_empty() { 560 } else { 980 };
+    let title = if d.title.is_empty() {
+        "History".to_string()
+    } else {
+        format!("History: {}", d.title)
+    };
+    let panel = |area: &Area<'_>,
+                 caption: Option<String>,
+                 unit: &str,
+                 series: &[(String, Vec<f64>)]|
+     -> Drawn {
+        let (y0, y1) = range(
+            series
+                .iter()
+                .flat_map(|(_, v)| v.iter().copied())
+                .chain(once(0.0)),
+            0.06,
+            None,
+        );
+        let mut b = ChartBuilder::on(area);
+        if let Some(c) = caption {
+            b.caption(c, font(24));
+        }
+        let mut chart = b
+            .margin(16)
+            .x_label_area_size(56)
+            .y_label_area_size(100)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc("time (µs)")
+            .y_desc(unit)
+            .label_style(font(17))
+            .axis_desc_style(font(19))
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(GRID)
+            .y_label_formatter(&|v| format!("{v:.3e}"))
+            .draw()?;
+        for (k, (name, v)) in series.iter().enumerate() {
+            let colour = PALETTE[k % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    time.iter().copied().zip(v.iter().copied()),
+                    colour.stroke_width(2),
+                ))?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(font(16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .draw()?;
+        Ok(())
+    };
+    render("history.png", (1200, height), |root| {
+        if forces.is_empty() {
+            return panel(root, Some(title), "energy (J)", &energies);
+        }
+        let (upper, lower) = root.split_vertically(height / 2);
+        panel(&upper, Some(title), "energy (J)", &energies)?;
+        panel(
+            &lower,
+            None,
+            "force of the particles on the tool (N)",
+            &forces,
+        )
+    })
+}
