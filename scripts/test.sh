@@ -8,7 +8,8 @@
 #
 # 1. Rust: `cargo test --workspace` (unit, integration and doc tests).
 # 2. Python: a private virtual environment in target/py-test-venv (created once, reused),
-#    with maturin, numpy, pytest and mypy from PyPI; the extension is built as a wheel with
+#    with maturin, numpy, pytest, mypy, h5py, meshio and matplotlib from PyPI; the extension
+#    is built as a wheel with
 #    `maturin build` (cargo's dev profile, so it reuses the workspace's target/ cache) and
 #    installed into that venv; then `python -m pytest crates/fvpm-py/tests` runs there, and
 #    `mypy.stubtest` checks the .pyi stubs against the compiled module.
@@ -51,8 +52,8 @@ else
 fi
 "$VPY" -m pip install --quiet --disable-pip-version-check \
     "maturin>=1.16,<2" "numpy>=1.26,<3" "pytest>=8,<10" "mypy>=1.10,<3" \
-    "h5py>=3.10,<4" "meshio>=5.3,<6"
-"$VPY" -m pip --disable-pip-version-check list 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|h5py|meshio) '
+    "h5py>=3.10,<4" "meshio>=5.3,<6" "matplotlib>=3.7,<4"
+"$VPY" -m pip --disable-pip-version-check list 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|h5py|meshio|matplotlib) '
 
 section "Python: build and install the fvpm wheel (maturin)"
 WHEELS="$ROOT/target/py-test-wheels"

@@ -880,8 +880,9 @@ impl PySimulation {
 
     /// Write the CLI's result files into `dir` (created if needed): case.toml (the
     /// effective case), summary.json, a scratch recipe's forces.csv, topography.csv,
-    /// profile.csv and topography.png, a general scene's history.csv and forces_tool{k}.csv,
-    /// and the current state as an HDF5 snapshot particles_0000.h5 with its XDMF
+    /// profile.csv, forces.png, topography.png and profile.png, a general scene's
+    /// history.csv, history.png and forces_tool{k}.csv (no pictures with `[output] plots =
+    /// false`), and the current state as an HDF5 snapshot particles_0000.h5 with its XDMF
     /// sidecar particles.xdmf. Returns the summary as a dict (NaN as None).
     ///
     /// Raises:

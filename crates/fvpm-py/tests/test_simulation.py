@@ -554,6 +554,27 @@ def test_save_writes_parseable_files(finished: fvpm.Simulation, tmp_path: Path) 
 
     assert (out / "particles_0000.h5").read_bytes().startswith(b"\x89HDF\r\n\x1a\n")
     assert "particles_0000.h5:/particles/positions" in (out / "particles.xdmf").read_text()
+    for name in ("forces.png", "topography.png", "profile.png"):
+        assert (out / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n"), name
+
+
+def test_plot_helpers_draw_the_summary_numbers(finished: fvpm.Simulation, tmp_path: Path) -> None:
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    out = tmp_path / "run"
+    summary = finished.save(out)
+    ax = fvpm.plot_forces(finished)
+    dashed = [c for c in ax.collections if c.get_linestyle() and c.get_linestyle()[0][1]]
+    means = sorted(seg[0][1] for c in dashed for seg in c.get_segments())
+    expected = sorted(
+        summary[f"{k}_mean_N"] for k in ("normal_load", "tangential_force", "lateral_force")
+    )
+    np.testing.assert_allclose(means, expected, rtol=0, atol=0)
+    assert any(label.startswith("L (normal)") for label in ax.get_legend_handles_labels()[1])
+    ax = fvpm.plot_topography(out)
+    assert ax.get_xlabel() == "x along the scratch (mm)"
+    ax = fvpm.plot_profile(out)
+    assert f"depth {1e6 * summary['groove_depth_m']:.2f} µm" in ax.get_title()
 
     assert tomllib.loads((out / "case.toml").read_text()) == tomllib.loads(finished.case_text)
 

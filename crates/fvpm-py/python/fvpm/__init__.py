@@ -10,6 +10,9 @@ over it (the native module ``fvpm._fvpm``).
 - :class:`Indenter` -- a snapshot of the indenter (``Simulation.indenter``).
 - :func:`box_geometry` -- exact particle volumes, interaction vectors and free-surface
   vectors of a cloud of boxes, as numpy arrays (a :class:`PairGeometry`).
+- :func:`plot_forces`, :func:`plot_topography`, :func:`plot_profile` -- a run's loads,
+  residual height map and mid-slide cross-section drawn with matplotlib (optional:
+  ``pip install fvpm[plot]``), from a :class:`Simulation` or an output folder.
 - :class:`FvpmError` -- base class of every error fvpm raises (file-system errors are
   ``OSError``).
 - :class:`FvpmInputError` -- bad input or a bad case; a subclass of both
@@ -28,6 +31,7 @@ from fvpm._fvpm import (
     __version__,
     box_geometry,
 )
+from fvpm.plot import plot_forces, plot_profile, plot_topography
 
 __all__ = [
     "FvpmError",
@@ -38,4 +42,7 @@ __all__ = [
     "Simulation",
     "__version__",
     "box_geometry",
+    "plot_forces",
+    "plot_profile",
+    "plot_topography",
 ]

@@ -239,9 +239,10 @@ class Simulation:
         """A general scene's history (as history.csv), one float64 array per column;
         empty for a scratch recipe."""
     def save(self, dir: str | os.PathLike[str]) -> dict[str, Any]:
-        """Write forces.csv, summary.json, topography.csv, profile.csv, topography.png,
-        case.toml and the state as particles_0000.h5 + particles.xdmf into dir (created);
-        returns the summary.
+        """Write forces.csv, summary.json, topography.csv, profile.csv, case.toml, the
+        pictures forces.png, topography.png and profile.png (a general scene: history.csv
+        and history.png; none with ``[output] plots = false``) and the state as
+        particles_0000.h5 + particles.xdmf into dir (created); returns the summary.
 
         Raises:
             OSError: a folder or file cannot be written.
