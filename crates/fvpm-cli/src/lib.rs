@@ -190,20 +190,26 @@ where
     }
 }
 
-/// `fvpm plot`: redraw, and say what was written and how long the drawing took.
+/// `fvpm plot`: redraw, and say what was written and how long reading the files and
+/// drawing took.
 fn plot(dir: &Path, limits: &fvpm_core::plot::Limits, quiet: bool) -> i32 {
     let t0 = Instant::now();
-    match fvpm_core::plot::redraw(dir, limits) {
-        Ok(files) => {
+    let drawn = fvpm_core::plot::RunData::read(dir).and_then(|data| {
+        let read_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        data.write(dir, limits)
+            .map(|files| (files, read_s, t1.elapsed().as_secs_f64()))
+    });
+    match drawn {
+        Ok((files, read_s, draw_s)) => {
             if !quiet {
                 let names: Vec<String> = files
                     .iter()
                     .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
                     .collect();
                 println!(
-                    "fvpm: drew {} in {:.3} s → {}",
+                    "fvpm: read the run's files in {read_s:.3} s, drew {} in {draw_s:.3} s → {}",
                     names.join(", "),
-                    t0.elapsed().as_secs_f64(),
                     dir.display()
                 );
             }

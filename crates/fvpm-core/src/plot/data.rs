@@ -70,17 +70,21 @@ impl ScratchData {
         let topography = read_topography(&dir.join("topography.csv"))?;
         let profile = Table::read(&dir.join("profile.csv"))?;
         let pc = profile.columns(&["y_m", "z_m"])?;
-        let window = json.array2("averaging_window_s")?;
+        let keys = match Keys::of_summary(&json) {
+            Ok(k) => k,
+            // a run from before these keys: the same numbers from its case.toml
+            Err(e) => Keys::of_case(&dir.join("case.toml")).map_err(|_| e)?,
+        };
         Ok(ScratchData {
             title: json.string("title"),
             forces,
-            slide_start_s: json.number("slide_start_s")?,
-            slide_speed_m_s: json.number("slide_speed_m_s")?,
-            window_s: window,
+            slide_start_s: keys.slide_start_s,
+            slide_speed_m_s: keys.slide_speed_m_s,
+            window_s: keys.window_s,
             topography,
             profile: pc[0].iter().copied().zip(pc[1].iter().copied()).collect(),
-            profile_x_m: json.number("profile_x_m")?,
-            level_m: json.number("reference_level_m")?,
+            profile_x_m: keys.profile_x_m,
+            level_m: keys.level_m,
         })
     }
 
@@ -99,6 +103,54 @@ impl ScratchData {
     /// Where the groove metrics of the cross-section are read (those of summary.json).
     pub fn groove_marks(&self) -> Option<GrooveMarks> {
         Topography::groove_marks(&self.profile, self.level_m)
+    }
+}
+
+/// The numbers of a scratch run beside its loads and surface (SI).
+struct Keys {
+    slide_start_s: f64,
+    slide_speed_m_s: f64,
+    window_s: [f64; 2],
+    profile_x_m: f64,
+    level_m: f64,
+}
+
+impl Keys {
+    fn of_summary(json: &Json) -> Result<Self, PlotError> {
+        Ok(Keys {
+            slide_start_s: json.number("slide_start_s")?,
+            slide_speed_m_s: json.number("slide_speed_m_s")?,
+            window_s: json.array2("averaging_window_s")?,
+            profile_x_m: json.number("profile_x_m")?,
+            level_m: json.number("reference_level_m")?,
+        })
+    }
+
+    /// From the run's case.toml: the run is built again (not stepped) for the level of
+    /// its undeformed surface.
+    fn of_case(path: &Path) -> Result<Self, PlotError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        let bad = |why: String| PlotError::Json {
+            file: file.clone(),
+            why,
+        };
+        let run = Run::from_text(&text, &file, &[]).map_err(|e| bad(e.to_string()))?;
+        let s = run
+            .scratch
+            .as_ref()
+            .ok_or_else(|| bad("not a scratch case".into()))?;
+        let ind = &s.indenter;
+        Ok(Keys {
+            slide_start_s: summary::slide_start(ind),
+            slide_speed_m_s: ind.slide_speed,
+            window_s: summary::averaging_window(ind),
+            profile_x_m: summary::profile_x(ind),
+            level_m: s.initial_level,
+        })
     }
 }
 
@@ -275,7 +327,10 @@ impl Json {
     fn missing(&self, key: &str) -> PlotError {
         PlotError::Json {
             file: self.file.clone(),
-            why: format!("no number `{key}` (written by fvpm runs since the pictures came in)"),
+            why: format!(
+                "no number `{key}` (written since fvpm draws pictures; for an earlier run \
+                 the numbers come from its case.toml, which is missing or bad)"
+            ),
         }
     }
 

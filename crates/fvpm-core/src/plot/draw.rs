@@ -114,7 +114,7 @@ fn tick(v: f64, digits: usize) -> String {
 
 /// Decimals for ticks about `span` / 10 apart.
 fn digits(span: f64) -> usize {
-    (1.0 - (0.1 * span.abs()).log10().floor()).clamp(0.0, 6.0) as usize
+    (-(0.1 * span.abs()).log10().floor()).clamp(0.0, 6.0) as usize
 }
 
 fn font(size: u32) -> FontDesc<'static> {
@@ -484,8 +484,8 @@ pub fn profile_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotErro
                 um(g.pileup_m),
                 um(g.crest_distance_m)
             ),
-            (um(crest.0), zc),
-            (10, -28),
+            (0.5 * um(m.crest_left.0 + m.crest_right.0), zc),
+            (-150, -28),
             18,
             pile_colour,
         )?;

@@ -148,23 +148,45 @@ pub fn write_run(
     }
 }
 
-/// Redraw the pictures of the finished run in `dir` from its files (a scratch run's
-/// forces.csv, topography.csv, profile.csv and summary.json, or a general run's
-/// history.csv); returns the paths written.
-pub fn redraw(dir: &Path, limits: &Limits) -> Result<Vec<PathBuf>, PlotError> {
-    if dir.join("forces.csv").exists() {
-        let data = ScratchData::read(dir)?;
-        write_scratch(dir, &data, limits)
-    } else if dir.join("history.csv").exists() {
-        write_history(dir, &HistoryData::read(dir)?, limits)
-    } else if !dir.is_dir() {
-        Err(PlotError::Read {
-            file: dir.display().to_string(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder"),
-        })
-    } else {
-        Err(PlotError::NothingToDraw {
-            dir: dir.display().to_string(),
-        })
+/// The data of a finished run's pictures, read from its files.
+#[derive(Debug, Clone)]
+pub enum RunData {
+    Scratch(Box<ScratchData>),
+    History(HistoryData),
+}
+
+impl RunData {
+    /// Read the files of the finished run in `dir`: a scratch run's forces.csv,
+    /// topography.csv, profile.csv and summary.json (case.toml for a run from before the
+    /// pictures), or a general run's history.csv.
+    pub fn read(dir: &Path) -> Result<Self, PlotError> {
+        if dir.join("forces.csv").exists() {
+            Ok(RunData::Scratch(Box::new(ScratchData::read(dir)?)))
+        } else if dir.join("history.csv").exists() {
+            Ok(RunData::History(HistoryData::read(dir)?))
+        } else if !dir.is_dir() {
+            Err(PlotError::Read {
+                file: dir.display().to_string(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder"),
+            })
+        } else {
+            Err(PlotError::NothingToDraw {
+                dir: dir.display().to_string(),
+            })
+        }
     }
+
+    /// Draw the pictures into `dir`; returns their paths.
+    pub fn write(&self, dir: &Path, limits: &Limits) -> Result<Vec<PathBuf>, PlotError> {
+        match self {
+            RunData::Scratch(d) => write_scratch(dir, d, limits),
+            RunData::History(d) => write_history(dir, d, limits),
+        }
+    }
+}
+
+/// Redraw the pictures of the finished run in `dir` from its files ([`RunData::read`]);
+/// returns the paths written.
+pub fn redraw(dir: &Path, limits: &Limits) -> Result<Vec<PathBuf>, PlotError> {
+    RunData::read(dir)?.write(dir, limits)
 }

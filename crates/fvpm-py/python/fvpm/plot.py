@@ -49,7 +49,7 @@ def _read(source: Source, names: list[str]) -> tuple[dict[str, Any], dict[str, A
         summary = json.loads((folder / "summary.json").read_text())
         tables: dict[str, Any] = {}
         for name in names:
-            a = np.genfromtxt(folder / name, delimiter=",", names=True, dtype=np.float64)
+            a: Any = np.genfromtxt(folder / name, delimiter=",", names=True, dtype=np.float64)
             tables[name] = {k: np.atleast_1d(a[k]) for k in a.dtype.names or ()}
         return summary, tables
 
