@@ -131,6 +131,23 @@ fn a_scratch_run_draws_its_pictures_from_the_numbers_of_its_files() {
         assert!(!off.join(name).exists(), "{name} with plots = false");
     }
 
+    // a run from before the picture keys of summary.json: the same numbers from case.toml
+    let mut old = json(&dir);
+    for k in [
+        "averaging_window_s",
+        "slide_start_s",
+        "slide_speed_m_s",
+        "reference_level_m",
+        "profile_x_m",
+    ] {
+        old.as_object_mut().unwrap().remove(k).unwrap();
+    }
+    std::fs::write(dir.join("summary.json"), old.to_string()).unwrap();
+    let again = ScratchData::read(&dir).unwrap();
+    assert_eq!(again.level_m, live.level_m);
+    assert_eq!(again.window_s, live.window_s);
+    assert_eq!(again.profile_x_m, live.profile_x_m);
+
     // a damaged file is named with its line
     std::fs::write(dir.join("profile.csv"), "y_m,z_m\n1e-5\n").unwrap();
     let e = plot::redraw(&dir, &Limits::default()).unwrap_err();
