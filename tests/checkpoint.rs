@@ -169,6 +169,17 @@ fn resume_with_per_axis_boxes_is_bit_identical() {
     );
 }
 
+#[test]
+fn resume_of_a_load_controlled_run_is_bit_identical() {
+    // the tool's velocity is state of the run (issue 14): the indenter holds 5 N, ramped
+    // over 0.1 µs, in the half model
+    resume_is_bit_identical_with(
+        true,
+        &["indenter.load_control={ axis = \"z\", load = 5.0, ramp_time = 1e-7 }"],
+        "resume-bit-identical-load-control",
+    );
+}
+
 fn resume_is_bit_identical(half: bool) {
     let name = if half {
         "resume-bit-identical-half"

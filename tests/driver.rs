@@ -81,6 +81,7 @@ fn by_hand(c: &case::Case) -> GeneralCase {
             stiffness: ind.stiffness,
             damping: ind.damping,
             friction: ind.friction,
+            load_control: None,
         }],
         planes: Vec::new(),
         solver: c.solver,

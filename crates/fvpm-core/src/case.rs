@@ -119,6 +119,12 @@ pub struct Indenter {
     pub friction: f64,
     /// Hold time at the bottom before sliding (s).
     pub dwell: f64,
+    /// Hold a normal load instead of the depth (`[indenter.load_control]`, axis z; its
+    /// `surface` is the specimen's): `depth` then only sets the descent time
+    /// depth/descent_speed (the slide starts after it and the dwell) and the topography
+    /// window ([`crate::general::LoadControl`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load_control: Option<crate::general::LoadControl>,
 }
 
 impl Default for Indenter {
@@ -135,6 +141,7 @@ impl Default for Indenter {
             damping: 0.1,
             friction: 0.0,
             dwell: 0.0,
+            load_control: None,
         }
     }
 }
@@ -402,6 +409,9 @@ impl Case {
                 ind.radius,
                 "must be smaller than specimen.total_radius",
             ));
+        }
+        if let Some(lc) = &ind.load_control {
+            crate::recipe::check_indenter_load(lc, file)?;
         }
         let o = &self.output;
         nonneg("output.force_interval", o.force_interval)?;

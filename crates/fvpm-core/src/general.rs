@@ -12,7 +12,7 @@
 
 use std::path::PathBuf;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::case::CaseError;
 use crate::contact::{Motion, Plane, Sphere, Tool};
@@ -212,6 +212,66 @@ pub struct ToolSpec {
     /// Coulomb friction coefficient (default 0).
     #[serde(default)]
     pub friction: f64,
+    /// Hold a normal load on one axis instead of following the path there
+    /// (`[tool.load_control]`, a sphere only; [`crate::run::dynamics`]).
+    pub load_control: Option<LoadControl>,
+}
+
+/// A load-controlled tool axis: the tool, of mass m, is pushed along −axis by the target
+/// load L(t) = load · ramp(t) and held back by the particles' force f and a damper, so
+/// that m dv/dt = f_axis − L(t) − c v along the axis; at rest f_axis = L. Its other axes
+/// follow the tool's path (or velocity). The equations and the defaults are in
+/// `docs/theory.md` (load-controlled tools).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadControl {
+    /// The controlled axis.
+    pub axis: Axis,
+    /// Target load (N): the component along +axis of the particles' force on the tool (of
+    /// the whole body in a half model). Positive for a body on the −axis side of the tool.
+    pub load: f64,
+    /// The load rises as ½(1 − cos(πt/ramp_time)) until ramp_time (s); 0: at once.
+    #[serde(default)]
+    pub ramp_time: f64,
+    /// Tool mass (kg); default: the mass whose oscillation on the estimated contact
+    /// stiffness spans [`crate::run::dynamics::STEPS_PER_PERIOD`] time steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Damping ratio ζ of the tool's damper c = 2ζ√(K m) on the estimated contact
+    /// stiffness K (default [`crate::run::dynamics::DEFAULT_DAMPING_RATIO`]).
+    #[serde(default = "default_load_damping")]
+    pub damping: f64,
+    /// Coordinate of the undeformed surface along the axis (m), for the reported depth;
+    /// default: the tool's lowest point at the start (a scratch recipe sets its own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<f64>,
+}
+
+fn default_load_damping() -> f64 {
+    crate::run::dynamics::DEFAULT_DAMPING_RATIO
+}
+
+impl LoadControl {
+    /// Check the values on their own: Err(sub-key, value, why).
+    pub fn check(&self) -> Result<(), (&'static str, String, String)> {
+        let fail = |key: &'static str, v: f64, why: &str| Err((key, v.to_string(), why.into()));
+        if !(self.load.is_finite() && self.load != 0.0) {
+            let why = "must be finite and not 0 (the sign says on which side the body lies)";
+            return fail("load", self.load, why);
+        }
+        for (key, v) in [("ramp_time", self.ramp_time), ("damping", self.damping)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return fail(key, v, "must be finite and >= 0");
+            }
+        }
+        match (self.mass, self.surface) {
+            (Some(m), _) if !(m.is_finite() && m > 0.0) => {
+                fail("mass", m, "must be finite and > 0")
+            }
+            (_, Some(s)) if !s.is_finite() => fail("surface", s, "must be finite"),
+            _ => Ok(()),
+        }
+    }
 }
 
 fn one() -> f64 {
@@ -377,6 +437,7 @@ impl GeneralCase {
         for (k, t) in self.tools.iter().enumerate() {
             let key = format!("tool[{k}]");
             t.to_tool().map_err(|why| bad.at(&key, "", why))?;
+            t.check_load_control(&bad, &key)?;
         }
         for (k, p) in self.planes.iter().enumerate() {
             let key = format!("symmetry_plane[{k}]");
@@ -491,16 +552,58 @@ impl Body {
 }
 
 impl ToolSpec {
-    /// The solver's tool; the message names what is wrong.
+    fn check_load_control(&self, bad: &Bad, key: &str) -> Result<(), CaseError> {
+        let Some(lc) = &self.load_control else {
+            return Ok(());
+        };
+        let key = format!("{key}.load_control");
+        lc.check()
+            .map_err(|(sub, value, why)| bad.at(format!("{key}.{sub}"), value, why))?;
+        if self.sphere.is_none() {
+            return Err(bad.at(key, "", "load control needs a sphere tool ([tool.sphere])"));
+        }
+        let a = lc.axis.index();
+        if self.velocity[a] != 0.0 {
+            return Err(bad.at(
+                format!("{key}.axis"),
+                format!("{:?}", lc.axis).to_lowercase(),
+                format!(
+                    "the tool's velocity moves it along this axis ({:e} m/s): an axis is either load-controlled or driven, not both",
+                    self.velocity[a]
+                ),
+            ));
+        }
+        if let Some(rows) = &self.path {
+            if let Some(r) = rows.iter().find(|r| r[1 + a] != rows[0][1 + a]) {
+                return Err(bad.at(
+                    format!("{key}.axis"),
+                    format!("{:?}", lc.axis).to_lowercase(),
+                    format!(
+                        "the tool's path moves it along this axis (to {:e} m at t = {:e} s): an axis is either load-controlled or on a path, not both",
+                        r[1 + a], r[0]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The motion the spec prescribes (its path or velocity), whatever its load control.
+    pub fn motion(&self) -> Motion {
+        match &self.path {
+            Some(rows) => Motion::Path(rows.iter().map(|r| (r[0], [r[1], r[2], r[3]])).collect()),
+            None if self.velocity == [0.0; 3] => Motion::Fixed,
+            None => Motion::Constant(self.velocity),
+        }
+    }
+
+    /// The solver's tool; the message names what is wrong. A load-controlled tool is moved
+    /// by the run ([`Motion::Manual`]), starting at rest.
     pub fn to_tool(&self) -> Result<Tool, String> {
         if self.path.is_some() && self.velocity != [0.0; 3] {
             return Err("give either a velocity or a path, not both".into());
         }
-        let motion = match &self.path {
-            Some(rows) => Motion::Path(rows.iter().map(|r| (r[0], [r[1], r[2], r[3]])).collect()),
-            None if self.velocity == [0.0; 3] => Motion::Fixed,
-            None => Motion::Constant(self.velocity),
-        };
+        let motion = self.motion();
         let start = |p: [f64; 3]| match &self.path {
             Some(rows) if !rows.is_empty() => [rows[0][1], rows[0][2], rows[0][3]],
             _ => p,
@@ -509,7 +612,7 @@ impl ToolSpec {
             Motion::Constant(v) => v,
             _ => [0.0; 3],
         };
-        let tool = match (&self.sphere, &self.plane) {
+        let mut tool = match (&self.sphere, &self.plane) {
             (Some(s), None) => Tool::Sphere(Sphere {
                 radius: s.radius,
                 centre: start(s.centre),
@@ -531,6 +634,13 @@ impl ToolSpec {
             _ => return Err("give exactly one of [tool.sphere] and [tool.plane]".into()),
         };
         tool.validate()?;
+        if self.load_control.is_some() {
+            // (the path was checked above; the run follows it on the other axes)
+            if let Tool::Sphere(s) = &mut tool {
+                s.motion = Motion::Manual;
+                s.velocity = [0.0; 3];
+            }
+        }
         Ok(tool)
     }
 }

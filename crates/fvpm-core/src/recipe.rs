@@ -8,7 +8,10 @@
 use std::path::{Path, PathBuf};
 
 use crate::case::{self, Case, CaseError};
-use crate::general::{Body, GeneralCase, GeneralOutput, SceneKind, SphereShape, ToolSpec};
+use crate::general::{
+    Body, GeneralCase, GeneralOutput, LoadControl, SceneKind, SphereShape, ToolSpec,
+};
+use crate::scene::Axis;
 
 /// A case of either kind, as read from a file (see [`load_any`]).
 #[derive(Debug, Clone)]
@@ -75,14 +78,58 @@ pub fn parse_any(text: &str, file: &str, overrides: &[String]) -> Result<ParsedC
     }
 }
 
+/// Check a scratch indenter's `[indenter.load_control]` (its own values, axis z, no
+/// surface: the recipe sets it).
+pub fn check_indenter_load(lc: &LoadControl, file: &str) -> Result<(), CaseError> {
+    let bad = |key: &str, value: String, why: String| CaseError::Invalid {
+        file: file.to_string(),
+        key: format!("indenter.load_control.{key}"),
+        value,
+        why,
+    };
+    lc.check().map_err(|(k, v, why)| bad(k, v, why))?;
+    if lc.axis != Axis::Z {
+        return Err(bad(
+            "axis",
+            format!("{:?}", lc.axis).to_lowercase(),
+            "a scratch indenter holds its load along z".into(),
+        ));
+    }
+    if lc.load < 0.0 {
+        return Err(bad(
+            "load",
+            lc.load.to_string(),
+            "must be > 0: the specimen lies below the indenter".into(),
+        ));
+    }
+    if let Some(s) = lc.surface {
+        return Err(bad(
+            "surface",
+            s.to_string(),
+            "a scratch recipe measures the depth from its specimen's surface: leave it out".into(),
+        ));
+    }
+    Ok(())
+}
+
 /// The general scene of a scratch recipe whose specimen has its undeformed surface at
 /// `surface_z`: one `scratch_specimen` body of the recipe's material, and a sphere tool on
-/// the path descent (to `depth` below the surface), dwell, slide along +x.
+/// the path descent (to `depth` below the surface), dwell, slide along +x. With a load
+/// control the path keeps the start height (z is then moved by the load; the descent time
+/// and the dwell pass before the slide as without it) and the depth is measured from
+/// `surface_z`.
 pub fn lower_scratch(c: &Case, surface_z: f64) -> GeneralCase {
     let ind = &c.indenter;
     let r = ind.radius;
     let z0 = surface_z + ind.initial_gap + r;
-    let zb = surface_z - ind.depth + r;
+    let load_control = ind.load_control.map(|lc| LoadControl {
+        surface: Some(surface_z),
+        ..lc
+    });
+    let zb = match load_control {
+        Some(_) => z0,
+        None => surface_z - ind.depth + r,
+    };
     let t1 = ind.descent_time();
     let t2 = t1 + ind.dwell;
     let t3 = ind.end_time();
@@ -128,6 +175,7 @@ pub fn lower_scratch(c: &Case, surface_z: f64) -> GeneralCase {
             stiffness: ind.stiffness,
             damping: ind.damping,
             friction: ind.friction,
+            load_control,
         }],
         planes: Vec::new(),
         solver: c.solver,

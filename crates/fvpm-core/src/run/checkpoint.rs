@@ -25,7 +25,8 @@
 //! * `/probes`: the run's [`Probes`] as JSON in the attribute `probes` (intervals, next
 //!   times, tools, files), their rows as datasets: `history` (M, 14 + 3 tools, the columns
 //!   of [`HistoryRecord::row`]) and `tool_loads_{k}` (M, 7: t, x, y, z, L, F, lateral);
-//!   attribute `initial_level` (m) for a scratch recipe.
+//!   attribute `initial_level` (m) for a scratch recipe; attribute `dynamics`: the tools
+//!   moved by their forces ([`super::dynamics::ToolDynamics`], their velocities) as JSON.
 //! * `/outputs`: the schedule ([`Outputs`]): attributes `next_snapshot`,
 //!   `next_checkpoint`, `indenter` (the snapshots have an indenter group); datasets
 //!   `snapshot_time`, `snapshot_step`, `snapshot_particles` and the attribute
@@ -97,6 +98,7 @@ pub fn write(path: &Path, run: &Run, outputs: &Outputs, wall: f64) -> std::io::R
     // borrowed, not copied: a checkpoint of a large run does not double its memory
     let s = run.sim.state_ref();
     let probes = serde_json::to_string(&run.probes).map_err(std::io::Error::other)?;
+    let dynamics = serde_json::to_string(&run.dynamics).map_err(std::io::Error::other)?;
     let tools = serde_json::to_string(s.tools).map_err(std::io::Error::other)?;
     let planes = serde_json::to_string(s.planes).map_err(std::io::Error::other)?;
     h5::write_atomic(path, |f| {
@@ -218,6 +220,7 @@ pub fn write(path: &Path, run: &Run, outputs: &Outputs, wall: f64) -> std::io::R
 
         let gp = f.create_group("probes")?;
         h5::attr_str(&gp, "probes", &probes)?;
+        h5::attr_str(&gp, "dynamics", &dynamics)?;
         if let Some(h) = &run.probes.history {
             let cols = HistoryRecord::columns(run.sim.tools.len());
             let rows: Vec<f64> = h.rows.iter().flat_map(|r| r.row()).collect();
@@ -437,6 +440,12 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     let probes_json = h5::read_attr_str(&gp, "probes").map_err(ctx)?;
     let mut probes: Probes =
         serde_json::from_str(&probes_json).map_err(|e| ctx(format!("attribute `probes`: {e}")))?;
+    // (a checkpoint written before the tool dynamics existed has none)
+    let dynamics: Vec<super::dynamics::ToolDynamics> = match h5::read_attr_str(&gp, "dynamics") {
+        Ok(j) => serde_json::from_str(&j).map_err(|e| ctx(format!("attribute `dynamics`: {e}")))?,
+        Err(_) if run.dynamics.is_empty() => Vec::new(),
+        Err(e) => return Err(ctx(e)),
+    };
     let tools = run.sim.tools.len();
     if let Some(h) = &mut probes.history {
         let cols = HistoryRecord::columns(tools);
@@ -534,6 +543,12 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
     if shape(&probes) != shape(&run.probes) {
         return Err(misfit("its probes are not those of its case".into()));
     }
+    let moved = |d: &[super::dynamics::ToolDynamics]| d.iter().map(|t| t.tool).collect::<Vec<_>>();
+    if moved(&dynamics) != moved(&run.dynamics) {
+        return Err(misfit(
+            "its load-controlled tools are not those of its case".into(),
+        ));
+    }
     run.sim
         .restore_state(state)
         .map_err(|source| CheckpointError::State {
@@ -542,6 +557,7 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         })?;
     run.sim.groups = groups;
     run.probes = probes;
+    run.dynamics = dynamics;
     if let (Some(sc), Some(level)) = (&mut run.scratch, initial_level) {
         sc.initial_level = level;
     }

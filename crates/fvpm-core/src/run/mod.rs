@@ -8,6 +8,7 @@
 //! ([`checkpoint`]) and the summary ([`summary`]) work on every run.
 
 pub mod checkpoint;
+pub mod dynamics;
 pub mod outputs;
 pub mod probes;
 pub mod schedule;
@@ -92,6 +93,9 @@ pub struct Run {
     pub probes: Probes,
     pub scratch: Option<ScratchInfo>,
     pub output: OutputPlan,
+    /// The tools moved by the forces on them (load-controlled axes), carried by
+    /// checkpoints.
+    pub dynamics: Vec<dynamics::ToolDynamics>,
 }
 
 impl Run {
@@ -138,7 +142,23 @@ impl Run {
             probes: Probes::default(),
             scratch: None,
             output,
+            dynamics: Vec::new(),
         })
+    }
+
+    /// The dynamics of the load-controlled tools, and their depth columns in the probes.
+    fn start_dynamics(&mut self, mirror_axis: Option<usize>) {
+        self.dynamics = dynamics::of_scene(&self.scene, &self.sim, mirror_axis);
+        for d in &self.dynamics {
+            for p in self
+                .probes
+                .tool_loads
+                .iter_mut()
+                .filter(|p| p.tool == d.tool)
+            {
+                p.depth = d.load;
+            }
+        }
     }
 
     /// A general scene: the history at `output.interval`, the loads on every tool at the
@@ -165,6 +185,7 @@ impl Run {
                 .position(|t| matches!(t, Tool::Sphere(_)))
                 .map(|tool| Penetration { tool, max: 0.0 }),
         };
+        run.start_dynamics(None);
         Ok(run)
     }
 
@@ -224,6 +245,7 @@ impl Run {
             )],
             penetration: Some(Penetration { tool: 0, max: 0.0 }),
         };
+        run.start_dynamics(mirror);
         Ok(run)
     }
 
@@ -262,10 +284,19 @@ impl Run {
         if self.sim.dt > remaining && remaining > 0.0 {
             self.sim.dt = remaining;
         }
+        let dt = self.sim.dt;
+        let halves: Vec<[f64; 3]> = self
+            .dynamics
+            .iter()
+            .map(|d| d.begin_step(&mut self.sim, t, dt))
+            .collect();
         let forces = self.sim.tool_forces.clone();
         if let Err(e) = self.sim.step() {
             self.sim.tool_forces = forces;
             return Err(e);
+        }
+        for (d, half) in self.dynamics.iter_mut().zip(halves) {
+            d.end_step(&self.sim, half, dt);
         }
         let finished = self.finished();
         self.probes.after_step(&self.sim, finished);

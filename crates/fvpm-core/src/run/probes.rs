@@ -10,8 +10,18 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::dynamics::AppliedLoad;
 use crate::contact::Tool;
 use crate::solver::Simulation;
+
+/// A force on a tool cut by a mirror plane normal to `mirror_axis` (the half model) as the
+/// force on the whole body: twice the other components and none along the axis.
+pub fn mirrored(f: [f64; 3], mirror_axis: Option<usize>) -> [f64; 3] {
+    match mirror_axis {
+        Some(a) => std::array::from_fn(|c| if c == a { 0.0 } else { 2.0 * f[c] }),
+        None => f,
+    }
+}
 
 /// The first multiple of `interval` after `t` (∞ for interval 0). When the interval is
 /// below the resolution of `t`, `t` itself plus the interval: the output is then due at
@@ -254,6 +264,10 @@ pub struct ToolLoads {
     /// The axis of a mirror plane through the tool (the half model): the loads are then
     /// those of the whole body, twice the other components and none along the axis.
     pub mirror_axis: Option<usize>,
+    /// A load-controlled tool's axis and surface: the file then has a column `depth_m`,
+    /// the depth of the sphere's leading point past the surface ([`AppliedLoad::depth`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<AppliedLoad>,
     #[serde(skip)]
     pub rows: Vec<ForceRecord>,
 }
@@ -273,6 +287,7 @@ impl ToolLoads {
             interval,
             next: 0.0,
             mirror_axis,
+            depth: None,
             rows: Vec::new(),
         };
         t.record(sim);
@@ -282,10 +297,7 @@ impl ToolLoads {
     /// The force of the particles on the tool now (N), of the whole body with a mirror.
     pub fn force(&self, sim: &Simulation) -> [f64; 3] {
         let f = sim.tool_forces.get(self.tool).copied().unwrap_or([0.0; 3]);
-        match self.mirror_axis {
-            Some(a) => std::array::from_fn(|c| if c == a { 0.0 } else { 2.0 * f[c] }),
-            None => f,
-        }
+        mirrored(f, self.mirror_axis)
     }
 
     /// (L, F, lateral) = (f_z, −f_x, f_y) of [`Self::force`] (N).
@@ -318,14 +330,24 @@ impl ToolLoads {
         }
     }
 
-    /// forces.csv with a header naming the units.
+    /// forces.csv with a header naming the units (and the depth of a load-controlled
+    /// tool as a last column).
     pub fn csv(&self) -> String {
-        let mut s = String::from("t_s,x_m,y_m,z_m,normal_N,tangential_N,lateral_N\n");
+        let mut s = String::from("t_s,x_m,y_m,z_m,normal_N,tangential_N,lateral_N");
+        s.push_str(if self.depth.is_some() {
+            ",depth_m\n"
+        } else {
+            "\n"
+        });
         for r in &self.rows {
             s.push_str(&format!(
-                "{:.9e},{:.9e},{:.9e},{:.9e},{:.6e},{:.6e},{:.6e}\n",
+                "{:.9e},{:.9e},{:.9e},{:.9e},{:.6e},{:.6e},{:.6e}",
                 r.t_s, r.x_m, r.y_m, r.z_m, r.normal_n, r.tangential_n, r.lateral_n
             ));
+            if let Some(d) = &self.depth {
+                s.push_str(&format!(",{:.9e}", d.depth([r.x_m, r.y_m, r.z_m])));
+            }
+            s.push('\n');
         }
         s
     }

@@ -5,6 +5,7 @@
 
 use serde::Serialize;
 
+use super::dynamics::{AppliedLoad, ToolDynamics};
 use super::probes::{ForceRecord, HistoryRecord, ToolLoads};
 use super::Run;
 use crate::post::topography::Groove;
@@ -21,12 +22,44 @@ pub struct ToolLoadSummary {
     pub final_load_N: [f64; 3],
     /// The largest normal load L recorded (N).
     pub peak_normal_load_N: f64,
+    /// A load-controlled tool's controller and its depth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load_control: Option<LoadControlSummary>,
+}
+
+/// A load-controlled tool: its controller's parameters and its depth.
+#[derive(Debug, Clone, Serialize)]
+#[allow(non_snake_case)]
+pub struct LoadControlSummary {
+    pub axis: usize,
+    pub target_load_N: f64,
+    pub mass_kg: f64,
+    pub damper_N_s_per_m: f64,
+    pub stiffness_estimate_N_per_m: f64,
+    /// Depth of the sphere's leading point past the surface in the last row (m).
+    pub final_depth_m: f64,
+    /// The deepest it went (m).
+    pub max_depth_m: f64,
 }
 
 impl ToolLoadSummary {
-    fn of(t: &ToolLoads) -> Self {
+    fn of(t: &ToolLoads, dynamics: &[ToolDynamics]) -> Self {
         let last = t.rows.last();
+        let depth = |r: &ForceRecord, l: &AppliedLoad| l.depth([r.x_m, r.y_m, r.z_m]);
+        let load_control = dynamics.iter().find(|d| d.tool == t.tool).and_then(|d| {
+            let l = d.load?;
+            Some(LoadControlSummary {
+                axis: l.axis,
+                target_load_N: l.load,
+                mass_kg: d.mass,
+                damper_N_s_per_m: d.damper,
+                stiffness_estimate_N_per_m: d.stiffness_estimate,
+                final_depth_m: last.map_or(f64::NAN, |r| depth(r, &l)),
+                max_depth_m: t.rows.iter().map(|r| depth(r, &l)).fold(f64::NAN, f64::max),
+            })
+        });
         ToolLoadSummary {
+            load_control,
             tool: t.tool,
             file: t.file.clone(),
             rows: t.rows.len(),
@@ -55,6 +88,12 @@ pub struct ScratchSummary {
     pub pileup_height_m: f64,
     pub crest_distance_m: f64,
     pub max_penetration_fraction: f64,
+    /// With a load control: the depth of the indenter's lowest point below the surface,
+    /// mean and standard deviation over the middle half of the slide (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steady_depth_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steady_depth_std_m: Option<f64>,
 }
 
 /// A general scene's keys of its earlier layout.
@@ -130,6 +169,14 @@ pub fn summary(
         let (ln, ls) = mean_std(&mid.iter().map(|r| r.normal_n).collect::<Vec<_>>());
         let (tn, ts) = mean_std(&mid.iter().map(|r| r.tangential_n).collect::<Vec<_>>());
         let (yn, ys) = mean_std(&mid.iter().map(|r| r.lateral_n).collect::<Vec<_>>());
+        let gauge = run.indenter_loads().and_then(|t| t.depth);
+        let steady = gauge.map(|l| {
+            mean_std(
+                &mid.iter()
+                    .map(|r| l.depth([r.x_m, r.y_m, r.z_m]))
+                    .collect::<Vec<_>>(),
+            )
+        });
         let peak = records
             .iter()
             .filter(|r| r.t_s <= t_slide0)
@@ -156,6 +203,8 @@ pub fn summary(
                 .penetration
                 .as_ref()
                 .map_or(0.0, |p| p.fraction()),
+            steady_depth_m: steady.map(|d| d.0),
+            steady_depth_std_m: steady.map(|d| d.1),
         }
     });
     let general = run.scratch.is_none().then(|| GeneralSummary {
@@ -197,7 +246,7 @@ pub fn summary(
             .probes
             .tool_loads
             .iter()
-            .map(ToolLoadSummary::of)
+            .map(|t| ToolLoadSummary::of(t, &run.dynamics))
             .collect(),
         scratch,
         general,

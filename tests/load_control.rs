@@ -1,0 +1,216 @@
+//! Load-controlled tools (issue 14, item 1): a scratch whose indenter holds a normal load
+//! instead of a depth finds the depth of the depth-controlled scratch that reads that load,
+//! without a lasting oscillation of the load; bad load controls are named errors.
+
+use fvpm_core::case;
+use fvpm_core::run::summary::summary;
+use fvpm_core::run::Run;
+
+fn case_text() -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
+    std::fs::read_to_string(path).expect("cases/scratch.toml")
+}
+
+/// A coarse half-model scratch (D/5 per particle: 80 µm, depth 40 µm, slide 4 R) with
+/// extra overrides.
+fn coarse(extra: &[String]) -> Run {
+    let overrides: Vec<String> = [
+        "specimen.finest_spacing=80e-6",
+        "specimen.refined_radius=250e-6",
+        "specimen.total_radius=1.2e-3",
+        "specimen.scratch_length=1.0e-3",
+        "specimen.half=true",
+        "indenter.start_x=0.1e-3",
+        "indenter.slide_distance=0.8e-3",
+        "indenter.depth=40e-6",
+        "output.force_interval=0.0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain(extra.iter().cloned())
+    .collect();
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    Run::from_recipe(&c).unwrap()
+}
+
+fn finish(run: &mut Run) {
+    while !run.finished() {
+        run.step().unwrap();
+    }
+}
+
+/// Mean of `v` over consecutive windows of `w` rows.
+fn window_means(v: &[f64], w: usize) -> Vec<f64> {
+    v.chunks_exact(w.max(1))
+        .map(|c| c.iter().sum::<f64>() / c.len() as f64)
+        .collect()
+}
+
+/// The depth-controlled scratch reads L₀ over the middle half of its slide; redone with
+/// the load held at L₀ (ramped over the descent time, default mass and damper), its depth
+/// over the same part of the slide must agree with the prescribed one within 5 %, and the
+/// load averaged over the time the indenter takes to pass one particle (which filters the
+/// particle-passage ripple both runs share) may stray from L₀ by at most 5 % there. Also:
+/// forces.csv gains a depth column only with the load control.
+#[test]
+fn load_controlled_scratch_finds_the_depth_of_the_depth_controlled_one() {
+    let mut depth_run = coarse(&[]);
+    finish(&mut depth_run);
+    let reference = summary(&depth_run, None, 0.0, 1, None).scratch.unwrap();
+    let l0 = reference.normal_load_mean_N;
+    let ind = depth_run.scratch.as_ref().unwrap().indenter.clone();
+    let header = |run: &Run| {
+        run.indenter_loads()
+            .unwrap()
+            .csv()
+            .lines()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(
+        header(&depth_run),
+        "t_s,x_m,y_m,z_m,normal_N,tangential_N,lateral_N"
+    );
+
+    let control = format!(
+        "indenter.load_control={{ axis = \"z\", load = {l0:e}, ramp_time = {:e} }}",
+        ind.descent_time()
+    );
+    let mut load_run = coarse(&[control]);
+    finish(&mut load_run);
+    assert_eq!(
+        header(&load_run),
+        "t_s,x_m,y_m,z_m,normal_N,tangential_N,lateral_N,depth_m"
+    );
+    let s = summary(&load_run, None, 0.0, 1, None);
+    let x = s.scratch.clone().unwrap();
+    let lc = s.tool_loads[0].load_control.clone().unwrap();
+    let depth = x.steady_depth_m.unwrap();
+
+    let t_slide = ind.slide_distance / ind.slide_speed;
+    let t0 = ind.descent_time() + ind.dwell + 0.25 * t_slide;
+    let t1 = t0 + 0.5 * t_slide;
+    let rows: Vec<_> = load_run
+        .indenter_loads()
+        .unwrap()
+        .rows
+        .iter()
+        .filter(|r| r.t_s >= t0 && r.t_s <= t1)
+        .collect();
+    let pass = load_run.scratch.as_ref().unwrap().finest_spacing / ind.slide_speed;
+    let w = (pass / ((t1 - t0) / rows.len() as f64)).round() as usize;
+    let means = window_means(&rows.iter().map(|r| r.normal_n).collect::<Vec<_>>(), w);
+    let stray = means
+        .iter()
+        .map(|m| (m / l0 - 1.0).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "depth-controlled at {:.1} µm: L0 = {l0:.3} ± {:.3} N; load-controlled at L0 (mass {:.3e} kg, damper {:.3e} N s/m, K est. {:.3e} N/m): L = {:.3} ± {:.3} N, depth {:.3} ± {:.3} µm ({:+.2} %), load over {} windows of {w} rows strays at most {:.2} % from L0",
+        1e6 * ind.depth,
+        reference.normal_load_std_N,
+        lc.mass_kg,
+        lc.damper_N_s_per_m,
+        lc.stiffness_estimate_N_per_m,
+        x.normal_load_mean_N,
+        x.normal_load_std_N,
+        1e6 * depth,
+        1e6 * x.steady_depth_std_m.unwrap(),
+        100.0 * (depth / ind.depth - 1.0),
+        means.len(),
+        100.0 * stray
+    );
+    assert!(means.len() >= 4, "{} windows", means.len());
+    assert!(
+        (depth / ind.depth - 1.0).abs() <= 0.05,
+        "steady depth {depth:e} m vs the depth-controlled {:e} m",
+        ind.depth
+    );
+    assert!(
+        stray <= 0.05,
+        "the load strays {:.1} % from L0",
+        100.0 * stray
+    );
+}
+
+fn expect_error(overrides: &[&str], key: &str) {
+    let text = case_text();
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match fvpm_core::recipe::parse_any(&text, "cases/scratch.toml", &o) {
+        Ok(_) => panic!("{overrides:?} was accepted"),
+        Err(e) => {
+            let m = e.to_string();
+            assert!(m.contains("cases/scratch.toml") && m.contains(key), "{m}");
+        }
+    }
+}
+
+#[test]
+fn bad_load_controls_are_named_errors() {
+    let lc = "indenter.load_control={ axis = \"z\", load = 10.0 }";
+    expect_error(
+        &[lc, "indenter.load_control.load=0.0"],
+        "indenter.load_control.load",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.load=-3.0"],
+        "indenter.load_control.load",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.mass=-1e-8"],
+        "indenter.load_control.mass",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.damping=-1"],
+        "indenter.load_control.damping",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.ramp_time=-1e-7"],
+        "indenter.load_control.ramp_time",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.axis=\"x\""],
+        "indenter.load_control.axis",
+    );
+    expect_error(
+        &[lc, "indenter.load_control.surface=0.0"],
+        "indenter.load_control.surface",
+    );
+    expect_error(&[lc, "indenter.load_control.gain=1.0"], "gain");
+    // a general scene: on a plane tool, and on an axis its path moves
+    let scene = |tool: &str| {
+        format!(
+            "scene = \"general\"\nend_time = 1e-6\n[[body]]\nspacing = 1e-4\n[body.box]\nlo = [0.0, 0.0, -4e-4]\nhi = [4e-4, 4e-4, 0.0]\n[[tool]]\n{tool}\n"
+        )
+    };
+    let cases = [
+        (
+            "plane = { normal = [0.0, 0.0, -1.0], point = [0.0, 0.0, 1e-4] }\nload_control = { axis = \"z\", load = 1.0 }",
+            "tool[0].load_control",
+        ),
+        (
+            "sphere = { radius = 1e-4, centre = [2e-4, 2e-4, 1e-4] }\npath = [[0.0, 2e-4, 2e-4, 1e-4], [1e-6, 3e-4, 2e-4, 0.9e-4]]\nload_control = { axis = \"z\", load = 1.0 }",
+            "tool[0].load_control.axis",
+        ),
+        (
+            "sphere = { radius = 1e-4, centre = [2e-4, 2e-4, 1e-4] }\nvelocity = [0.0, 0.0, -1.0]\nload_control = { axis = \"z\", load = 1.0 }",
+            "tool[0].load_control.axis",
+        ),
+        (
+            "sphere = { radius = 1e-4, centre = [2e-4, 2e-4, 1e-4] }\nload_control = { axis = \"z\", load = 1.0, mass = 0.0 }",
+            "tool[0].load_control.mass",
+        ),
+    ];
+    for (tool, key) in cases {
+        match fvpm_core::recipe::parse_any(&scene(tool), "scene.toml", &[]) {
+            Ok(_) => panic!("{tool} was accepted"),
+            Err(e) => {
+                let m = e.to_string();
+                assert!(m.contains("scene.toml") && m.contains(key), "{m}");
+            }
+        }
+    }
+    // the same sphere with a path along x only is accepted
+    let ok = "sphere = { radius = 1e-4, centre = [2e-4, 2e-4, 1e-4] }\npath = [[0.0, 2e-4, 2e-4, 1e-4], [1e-6, 3e-4, 2e-4, 1e-4]]\nload_control = { axis = \"z\", load = 1.0 }";
+    fvpm_core::recipe::parse_any(&scene(ok), "scene.toml", &[]).unwrap();
+}
