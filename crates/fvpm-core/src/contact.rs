@@ -17,7 +17,7 @@
 //! Hertz, this rule 1–4 % (`docs/validation.md`).
 //!
 //! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
-//! stiffness factor ([`DEFAULT_STIFFNESS`] = 4): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL
+//! stiffness factor ([`DEFAULT_STIFFNESS`] = 1): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL
 //! step already resolves (ω Δt ≤ 0.4√α at Courant number 1), so contact adds no time-step
 //! restriction.
 //! Only particles with exposed area (a_i > 0, from the geometry sweep) are candidates, so
@@ -86,11 +86,11 @@ pub struct Plane {
     pub friction: f64,
 }
 
-/// The default penalty stiffness factor α (k = α ρ0 c_p² ℓ): the spring's own compliance,
-/// about ℓ/α of material, then costs Hertz 0.2 % at a/Δx = 4 (α = 1: 6 %), and with the
-/// carried contact cell (C1″) the penalty is conservative, so the stiffer spring does not
-/// pump energy (`docs/validation.md`). ω Δt ≤ 0.4√α = 0.8 at Courant number 1.
-pub const DEFAULT_STIFFNESS: f64 = 2.0;
+/// The default penalty stiffness factor α (k = α ρ0 c_p² ℓ). The spring's own compliance,
+/// about ℓ/α of material, costs Hertz 6 % at a/Δx = 4 (α = 2: 2.2 %, α = 4: 0.2 %), but a
+/// stiffer spring is less robust on a coarse deep scratch at CFL 1 (energy-balance errors
+/// of 1.5 % with α = 1, 10 % with α = 2, a stop with α = 3: `docs/validation.md`).
+pub const DEFAULT_STIFFNESS: f64 = 1.0;
 
 /// Regularisation speed of the friction law (m/s).
 const FRICTION_SLIP_SPEED: f64 = 1e-3;

@@ -1858,18 +1858,21 @@ impl Simulation {
                 ([-d * n[0], -d * n[1], -d * n[2]], d)
             }
             // C1″: the point of the carried cell S = F diag(d⁰) whose outward normal is −n,
-            // o = −S Sᵀn/|Sᵀn|, and the support function |Sᵀn| = −n·o; a cell stretched
-            // beyond the particle's box is cut by the ball of radius h_i, whose support h_i
-            // does not change with F, so the arm is then zero (the potential ½kδ² keeps no
-            // dependence on F, and C2 books no power through L_i)
+            // o = −S Sᵀn/|Sᵀn|, and the support function |Sᵀn| = −n·o; an arm longer than
+            // the particle's box half-width is shortened to it (a cell stretched beyond the
+            // box would reach for the tool outside the particle's volume, and its C2
+            // moment grows with the arm: the seed case blew up at 0.36 mm of slide with
+            // α = 4 without this; with a zero arm instead, at 0.4 mm with α = 2)
             ContactSurface::Material => {
                 let o = cell_support_point(&deformation[i], &cell0[i], n);
-                let depth = -dot(n, o);
-                if depth > p.h[i] {
-                    ([0.0; 3], p.h[i])
+                let len = dot(o, o).sqrt();
+                let o = if len > p.h[i] {
+                    let f = p.h[i] / len;
+                    [o[0] * f, o[1] * f, o[2] * f]
                 } else {
-                    (o, depth)
-                }
+                    o
+                };
+                (o, -dot(n, o))
             }
         };
         // a bound on |o| for the broad phase
