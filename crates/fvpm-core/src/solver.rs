@@ -2488,3 +2488,34 @@ mod stretch_tests {
         assert!(off.particles.h.iter().all(|&h| h == 0.75 * dx));
     }
 }
+
+#[cfg(test)]
+mod contact_cell_tests {
+    use super::*;
+
+    /// C1″: the returned offset is the point of the ellipsoid S = F diag(d⁰) whose outward
+    /// normal is −n, checked against the ellipsoid's own definition (|S⁻¹o| = 1, normal
+    /// S⁻ᵀS⁻¹o ∥ −n), its support function |Sᵀn| = −n·o, and on a lattice cell (F = I)
+    /// the half-extent along an axis.
+    #[test]
+    fn the_cell_support_point_lies_on_the_cell_and_faces_the_tool() {
+        let d0 = [0.5, 0.3, 0.2];
+        let o = cell_support_point(&IDENTITY, &d0, [0.0, 0.0, 1.0]);
+        assert!(o[0].abs() < 1e-15 && o[1].abs() < 1e-15 && (o[2] + 0.2).abs() < 1e-15);
+        let f: Mat3 = [[1.3, 0.4, -0.1], [0.05, 0.8, 0.3], [-0.2, 0.1, 1.1]];
+        let s: Mat3 = std::array::from_fn(|a| std::array::from_fn(|b| f[a][b] * d0[b]));
+        let (s_inv, _) = invert3(&s).unwrap();
+        for n in [[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [0.48, -0.6, 0.64]] {
+            let o = cell_support_point(&f, &d0, n);
+            let u = mat_vec(&s_inv, o);
+            assert!((dot(u, u) - 1.0).abs() < 1e-12, "|S⁻¹o|² = {}", dot(u, u));
+            // the outward normal at o, S⁻ᵀ u, is antiparallel to n
+            let normal: [f64; 3] =
+                std::array::from_fn(|b| (0..3).map(|a| s_inv[a][b] * u[a]).sum());
+            let len = dot(normal, normal).sqrt();
+            assert!((dot(normal, n) / len + 1.0).abs() < 1e-12);
+            let stn: [f64; 3] = std::array::from_fn(|b| (0..3).map(|a| s[a][b] * n[a]).sum());
+            assert!((-dot(n, o) - dot(stn, stn).sqrt()).abs() < 1e-14);
+        }
+    }
+}
