@@ -129,11 +129,7 @@ impl Keys {
     /// From the run's case.toml: the run is built again (not stepped) for the level of
     /// its undeformed surface.
     fn of_case(path: &Path) -> Result<Self, PlotError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read {
-            file: file.clone(),
-            source,
-        })?;
+        let (file, text) = read_text(path)?;
         let bad = |why: String| PlotError::Json {
             file: file.clone(),
             why,
@@ -193,14 +189,19 @@ pub struct Table {
     pub rows: Vec<Vec<f64>>,
 }
 
+/// The text of `path` and its name for messages; a read error names the file.
+fn read_text(path: &Path) -> Result<(String, String), PlotError> {
+    let file = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((file, text)),
+        Err(source) => Err(PlotError::Read { file, source }),
+    }
+}
+
 impl Table {
     /// Read and parse `path`.
     pub fn read(path: &Path) -> Result<Self, PlotError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read {
-            file: file.clone(),
-            source,
-        })?;
+        let (file, text) = read_text(path)?;
         Self::parse(&text, &file)
     }
 
@@ -312,11 +313,7 @@ struct Json {
 
 impl Json {
     fn read(path: &Path) -> Result<Self, PlotError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read {
-            file: file.clone(),
-            source,
-        })?;
+        let (file, text) = read_text(path)?;
         let value = serde_json::from_str(&text).map_err(|e| PlotError::Json {
             file: file.clone(),
             why: e.to_string(),
