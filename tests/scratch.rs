@@ -237,8 +237,8 @@ fn hertz_elastic_indentation() {
     let &(a_dx, ratio) = ratios.last().unwrap();
     assert!(a_dx >= 3.99, "the contact spans only {a_dx} particles");
     assert!(
-        (ratio - 1.0).abs() <= 0.10,
-        "F / F_Hertz = {ratio:.3} at a/dx = {a_dx:.1} (tolerance 10 %)"
+        (ratio - 1.0).abs() <= 0.02,
+        "F / F_Hertz = {ratio:.3} at a/dx = {a_dx:.1} (tolerance 2 %)"
     );
 }
 
@@ -308,4 +308,44 @@ fn deep_scratch_at_large_plastic_strain_stays_stable() {
         x.groove_depth_m
     );
     assert_eq!(holes, 0, "the surface has holes across the groove");
+}
+
+/// Stability where methods fail, at the contact: a stiff and heavily damped penalty
+/// (α = 4, ζ = 0.5) on the coarse deep scratch at the seed's CFL 1. Without the
+/// contact-aware time step (T1, `docs/theory.md` §3) the explicit damper of the surface
+/// particles is beyond its stability limit and the run stops in the descent (energy balance
+/// error 27 % at step 60); with it the run ends with its books closed within 5 %.
+#[test]
+fn a_stiff_damped_contact_stays_stable_at_cfl_one() {
+    let overrides: Vec<String> = [
+        "specimen.finest_spacing=80e-6",
+        "specimen.scratch_length=0.6e-3",
+        "specimen.half=true",
+        "indenter.start_x=0.1e-3",
+        "indenter.slide_distance=0.2e-3",
+        "indenter.depth=100e-6",
+        "indenter.stiffness=4",
+        "indenter.damping=0.5",
+        "solver.cfl=1.0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    let mut run = Run::from_recipe(&c).unwrap();
+    while !run.finished() {
+        if let Err(e) = run.step() {
+            panic!("stiff damped contact stopped at step {}: {e}", run.sim.step);
+        }
+    }
+    let s = summary(&run, None, 0.0, 1, None);
+    println!(
+        "α = 4, ζ = 0.5, CFL 1: {} steps, energy error {:.4}",
+        s.steps, s.energy_balance_error
+    );
+    assert!(
+        s.energy_balance_error <= 0.05,
+        "energy error {}",
+        s.energy_balance_error
+    );
 }

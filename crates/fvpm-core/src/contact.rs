@@ -17,9 +17,10 @@
 //! Hertz, this rule 1–4 % (`docs/validation.md`).
 //!
 //! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
-//! stiffness factor ([`DEFAULT_STIFFNESS`] = 1): then √(k_i/m_i) = √α c_p/ℓ_i, which the CFL
-//! step already resolves (ω Δt ≤ 0.4√α at Courant number 1), so contact adds no time-step
-//! restriction.
+//! stiffness factor ([`DEFAULT_STIFFNESS`] = 3): then √(k_i/m_i) = √α c_p/ℓ_i. The solver
+//! limits the time step of the particles in or near contact by the spring's frequency on
+//! the contact point's effective mass and by its damper ([`NearContact`], T1 in
+//! `docs/theory.md` §3).
 //! Only particles with exposed area (a_i > 0, from the geometry sweep) are candidates, so
 //! subsurface particles whose boxes reach near the surface are not loaded directly.
 //! Coulomb friction is optional (μ = 0 by default): F_t = −μ F_n v_t/√(|v_t|² + v_ε²).
@@ -87,10 +88,28 @@ pub struct Plane {
 }
 
 /// The default penalty stiffness factor α (k = α ρ0 c_p² ℓ). The spring's own compliance,
-/// about ℓ/α of material, costs Hertz 6 % at a/Δx = 4 (α = 2: 2.2 %, α = 4: 0.2 %), but a
-/// stiffer spring is less robust on a coarse deep scratch at CFL 1 (energy-balance errors
-/// of 1.5 % with α = 1, 10 % with α = 2, a stop with α = 3: `docs/validation.md`).
-pub const DEFAULT_STIFFNESS: f64 = 1.0;
+/// about ℓ/α of material, costs Hertz 6 % at a/Δx = 4 with α = 1, 0.9 % with α = 3. The
+/// solver's contact-aware time step (T1, `docs/theory.md` §3) keeps a stiffer spring stable
+/// and its books closed: on the coarse deep scratch at CFL 1, α = 3 books 2.8 % at 1.14× the
+/// steps of α = 1 (before T1: α ≥ 3 stopped; `docs/validation.md`).
+pub const DEFAULT_STIFFNESS: f64 = 3.0;
+
+/// A particle whose contact point is within this many particle sizes ℓ_i of a tool (or
+/// inside it) counts as in contact for the time step: in one step it moves by at most
+/// C·ℓ_i|v_i|/(c_p + |v_i|) < ℓ_i/2 relative to a tool slower than c_p, so none enters a
+/// spring the step did not account for.
+pub const NEAR_CONTACT: f64 = 0.5;
+
+/// The penalty springs a particle is in or near contact with ([`NEAR_CONTACT`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NearContact {
+    /// Σ α of the tools (0: none near).
+    pub alpha: f64,
+    /// The largest damping ratio ζ among them.
+    pub zeta: f64,
+    /// The arm o from the centre to the contact point (m), of the last of them.
+    pub arm: [f64; 3],
+}
 
 /// Regularisation speed of the friction law (m/s).
 const FRICTION_SLIP_SPEED: f64 = 1e-3;
@@ -267,7 +286,9 @@ fn penalty(
 /// material at that point (v_i + L_i o with the balanced application C2, whose power it is,
 /// or v_i), for the damping and the friction. `moment[i]` receives Σ_tools F ⊗ o (N·m),
 /// for C2. `modulus[m]` is the P-wave modulus ρ0c_p² and `rho0[m]` the reference density of
-/// material m.
+/// material m. `near[i]` receives the springs of the tools whose contact point lies
+/// within [`NEAR_CONTACT`]·ℓ_i of the tool's surface or inside it: the particles whose
+/// next step may carry a penalty spring, for the solver's time step.
 #[allow(clippy::too_many_arguments)]
 pub fn tool_forces(
     tools: &[Tool],
@@ -283,15 +304,23 @@ pub fn tool_forces(
     material: &[u16],
     out: &mut [[f64; 3]],
     moment: &mut [[[f64; 3]; 3]],
+    near: &mut [NearContact],
 ) -> Vec<[f64; 3]> {
     out.par_iter_mut().for_each(|f| *f = [0.0; 3]);
     moment.par_iter_mut().for_each(|m| *m = [[0.0; 3]; 3]);
+    near.par_iter_mut()
+        .for_each(|c| *c = NearContact::default());
     let mut on_tools = Vec::with_capacity(tools.len());
     for tool in tools {
-        let per: Vec<([f64; 3], [f64; 3])> = (0..x.len())
+        let (alpha, zeta) = match tool {
+            Tool::Sphere(s) => (s.stiffness, s.damping),
+            Tool::Plane(p) => (p.stiffness, p.damping),
+        };
+        // (force, arm, near contact)
+        let per: Vec<([f64; 3], [f64; 3], bool)> = (0..x.len())
             .into_par_iter()
             .map(|i| {
-                let none = ([0.0; 3], [0.0; 3]);
+                let none = ([0.0; 3], [0.0; 3], false);
                 if !active[i] || exposed.is_some_and(|a| a[i] <= 0.0) || mass[i] <= 0.0 {
                     return none;
                 }
@@ -301,8 +330,9 @@ pub fn tool_forces(
                 match tool {
                     Tool::Sphere(s) => {
                         let d = sub(x[i], s.centre);
-                        // broad phase: the contact point lies within reach_i of the centre
-                        if d.iter().any(|c| c.abs() >= s.radius + reach[i]) {
+                        // broad phase: the contact point lies within reach_i of the centre,
+                        // and a near one within another reach_i (≥ NEAR_CONTACT·ℓ_i)
+                        if d.iter().any(|c| c.abs() >= s.radius + 2.0 * reach[i]) {
                             return none;
                         }
                         let r = dot(d, d).sqrt();
@@ -317,7 +347,7 @@ pub fn tool_forces(
                         let local = parry3d_f64::math::Vector::new(d[0], d[1], d[2]);
                         let delta = depth - ball.distance_to_local_point(local, false);
                         if delta <= 0.0 {
-                            return none;
+                            return ([0.0; 3], o, delta > -NEAR_CONTACT * ell());
                         }
                         let k = s.stiffness * m_mod * ell();
                         let mut f = penalty(
@@ -334,17 +364,17 @@ pub fn tool_forces(
                         for a in 0..3 {
                             f[a] += k * delta * (o[a] - on * n[a]) / r;
                         }
-                        (f, o)
+                        (f, o, true)
                     }
                     Tool::Plane(p) => {
                         let gap = dot(sub(x[i], p.point), p.normal);
-                        if gap >= reach[i] {
+                        if gap >= 2.0 * reach[i] {
                             return none;
                         }
                         let (o, depth) = offset(i, p.normal);
                         let delta = depth - gap;
                         if delta <= 0.0 {
-                            return none;
+                            return ([0.0; 3], o, delta > -NEAR_CONTACT * ell());
                         }
                         let k = p.stiffness * m_mod * ell();
                         let f = penalty(
@@ -356,13 +386,23 @@ pub fn tool_forces(
                             p.damping,
                             p.friction,
                         );
-                        (f, o)
+                        (f, o, true)
                     }
                 }
             })
             .collect();
         let mut total = [0.0; 3];
-        for ((o, m), (f, r)) in out.iter_mut().zip(moment.iter_mut()).zip(&per) {
+        for (((o, m), nr), (f, r, close)) in out
+            .iter_mut()
+            .zip(moment.iter_mut())
+            .zip(near.iter_mut())
+            .zip(&per)
+        {
+            if *close {
+                nr.alpha += alpha;
+                nr.zeta = nr.zeta.max(zeta);
+                nr.arm = *r;
+            }
             for a in 0..3 {
                 o[a] += f[a];
                 total[a] -= f[a];
