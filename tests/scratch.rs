@@ -251,24 +251,7 @@ fn hertz_elastic_indentation() {
 /// `cases/stability.py` (`docs/stability.md`).
 #[test]
 fn deep_scratch_at_large_plastic_strain_stays_stable() {
-    let overrides: Vec<String> = [
-        "specimen.finest_spacing=80e-6",
-        "specimen.scratch_length=1.0e-3",
-        "specimen.half=true",
-        "indenter.start_x=0.1e-3",
-        "indenter.slide_distance=0.6e-3",
-        "indenter.depth=100e-6",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
-    let mut run = Run::from_recipe(&c).unwrap();
-    while !run.finished() {
-        if let Err(e) = run.step() {
-            panic!("deep scratch stopped: {e}");
-        }
-    }
+    let run = deep_scratch(1.0e-3, 0.6e-3, &[]);
     let ind = run.scratch.as_ref().unwrap().indenter.clone();
     let xmid = ind.start_x + 0.5 * ind.slide_distance;
     let topo = residual_topography(&run).unwrap();
@@ -317,27 +300,15 @@ fn deep_scratch_at_large_plastic_strain_stays_stable() {
 /// error 27 % at step 60); with it the run ends with its books closed within 5 %.
 #[test]
 fn a_stiff_damped_contact_stays_stable_at_cfl_one() {
-    let overrides: Vec<String> = [
-        "specimen.finest_spacing=80e-6",
-        "specimen.scratch_length=0.6e-3",
-        "specimen.half=true",
-        "indenter.start_x=0.1e-3",
-        "indenter.slide_distance=0.2e-3",
-        "indenter.depth=100e-6",
-        "indenter.stiffness=4",
-        "indenter.damping=0.5",
-        "solver.cfl=1.0",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
-    let mut run = Run::from_recipe(&c).unwrap();
-    while !run.finished() {
-        if let Err(e) = run.step() {
-            panic!("stiff damped contact stopped at step {}: {e}", run.sim.step);
-        }
-    }
+    let run = deep_scratch(
+        0.6e-3,
+        0.2e-3,
+        &[
+            "indenter.stiffness=4",
+            "indenter.damping=0.5",
+            "solver.cfl=1.0",
+        ],
+    );
     let s = summary(&run, None, 0.0, 1, None);
     println!(
         "α = 4, ζ = 0.5, CFL 1: {} steps, energy error {:.4}",
@@ -348,4 +319,29 @@ fn a_stiff_damped_contact_stays_stable_at_cfl_one() {
         "energy error {}",
         s.energy_balance_error
     );
+}
+
+/// The coarse deep scratch (h_s = 100 µm = R/2, D/5, half model) of the seed case file over
+/// a specimen of `length` and a slide of `slide` (m), with `extra` overrides, run to its end.
+fn deep_scratch(length: f64, slide: f64, extra: &[&str]) -> Run {
+    let mut overrides: Vec<String> = vec![
+        "specimen.finest_spacing=80e-6".into(),
+        format!("specimen.scratch_length={length:e}"),
+        "specimen.half=true".into(),
+        "indenter.start_x=0.1e-3".into(),
+        format!("indenter.slide_distance={slide:e}"),
+        "indenter.depth=100e-6".into(),
+    ];
+    overrides.extend(extra.iter().map(|s| s.to_string()));
+    let (c, _) = case::parse(&case_text(), "cases/scratch.toml", &overrides).unwrap();
+    let mut run = Run::from_recipe(&c).unwrap();
+    while !run.finished() {
+        if let Err(e) = run.step() {
+            panic!(
+                "deep scratch {extra:?} stopped at step {}: {e}",
+                run.sim.step
+            );
+        }
+    }
+    run
 }
