@@ -4,7 +4,8 @@
 //! scene with `scene = "general"`) and writes its outputs;
 //! `fvpm check CASE.toml` validates it and prints what it implies; `fvpm resume
 //! DIR/checkpoint.h5` continues a run from its checkpoint; `fvpm plot OUT_DIR` redraws the
-//! pictures of a finished run from its files. Exit codes: 0 done, 2 bad input,
+//! pictures of a finished run from its files. `--profile` prints where the steps' time
+//! went, phase by phase. Exit codes: 0 done, 2 bad input,
 //! 3 numerical instability, 1 other errors.
 
 use std::io::IsTerminal;
@@ -51,6 +52,10 @@ struct Common {
     /// No progress output.
     #[arg(long, global = true)]
     quiet: bool,
+    /// Print the wall time of the solver steps per phase at the end (summary.json has it
+    /// in any case, under `profile`).
+    #[arg(long, global = true)]
+    profile: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -494,6 +499,43 @@ fn results_line(run: &Run, s: &fvpm_core::run::Summary) -> String {
     )
 }
 
+/// The per-phase table of the steps' wall time: seconds, share of the step time, µs per
+/// particle-step (Σ over the steps of the active particles) and entries.
+fn profile_table(p: &fvpm_core::profile::StepProfile) -> String {
+    let total = p.total_seconds();
+    let ps = p.particle_steps().max(1) as f64;
+    let share = |s: f64| if total > 0.0 { 100.0 * s / total } else { 0.0 };
+    let mut out = format!(
+        "fvpm profile: {} steps, {} particle-steps, {} threads\n{:<12} {:>10} {:>8} {:>12} {:>10}\n",
+        p.steps(),
+        p.particle_steps(),
+        rayon::current_num_threads(),
+        "phase",
+        "seconds",
+        "% step",
+        "µs/(p·step)",
+        "calls"
+    );
+    for (phase, s, calls) in p.entries() {
+        out.push_str(&format!(
+            "{:<12} {:>10.3} {:>8.1} {:>12.4} {:>10}\n",
+            phase.name(),
+            s,
+            share(s),
+            1e6 * s / ps,
+            calls
+        ));
+    }
+    out.push_str(&format!(
+        "{:<12} {:>10.3} {:>8.1} {:>12.4}\n",
+        "step",
+        total,
+        share(total),
+        1e6 * total / ps
+    ));
+    out
+}
+
 /// Say where the outputs of a failed run are; the exit code.
 fn report_failure(failure: &str, dir: &Path) -> i32 {
     eprintln!("fvpm: stopped: {failure}");
@@ -550,6 +592,11 @@ fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Re
     let summary = outputs
         .finish(&run, wall, failure.clone())
         .with_context(|| format!("writing the results into {}", dir.display()))?;
+    if common.profile {
+        print!("{}", profile_table(run.sim.profile()));
+        println!("(wall time of the run {wall:.3} s, of which outside the steps {:.3} s: set-up, outputs, probes)",
+            wall - run.sim.profile().total_seconds());
+    }
     if let Some(e) = failure {
         return Ok(report_failure(&e, &dir));
     }

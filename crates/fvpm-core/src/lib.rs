@@ -24,6 +24,7 @@
 //! - [`post`]: post-processing on a run's particles (the residual topography).
 //! - `plot` (cargo feature `plots`, on by default): the PNG pictures of a run's results,
 //!   drawn at its end or redrawn from its files (`fvpm plot`).
+//! - [`profile`]: the wall time of the solver step per phase ([`solver::Simulation::profile`]).
 //! - [`io`]: atomic writes; `h5` (private): HDF5 plumbing;
 //!   [`snapshot`]: HDF5 snapshots with their XDMF sidecar (plain data, no run).
 //! - [`taylor`]: the Taylor impact benchmark (copper bar on a rigid frictionless wall).
@@ -41,6 +42,7 @@ pub mod neighbours;
 #[cfg(feature = "plots")]
 pub mod plot;
 pub mod post;
+pub mod profile;
 pub mod recipe;
 pub mod run;
 pub mod scene;

@@ -60,6 +60,7 @@ use crate::material::{
     self, hughes_winget_update, strain_rate_and_spin, Mat3, Material, MaterialError, Sym6,
 };
 use crate::neighbours::{self, Neighbours};
+use crate::profile::{Phase, StepProfile};
 
 pub mod state;
 
@@ -723,6 +724,8 @@ pub struct Simulation {
     /// With the carried contact cell (C1″): each particle's cell half-extents d⁰ along the
     /// axes at t = 0 (empty otherwise).
     cell_extent0: Vec<[f64; 3]>,
+    /// Wall time per phase of the steps (read-only for the physics).
+    profile: StepProfile,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -1000,6 +1003,7 @@ impl Simulation {
             h0: Vec::new(),
             deformation: Vec::new(),
             cell_extent0: Vec::new(),
+            profile: StepProfile::default(),
         };
         if sim.options.h_follows_stretch {
             sim.h0.clone_from(&sim.particles.h);
@@ -1085,6 +1089,17 @@ impl Simulation {
     /// `particles.len()` belong to ghost images (symmetry planes).
     pub fn geometry(&self) -> &Geometry {
         &self.geo
+    }
+
+    /// Wall time per phase of the steps so far ([`crate::profile`]); it starts at zero for
+    /// a simulation restored from a checkpoint.
+    pub fn profile(&self) -> &StepProfile {
+        &self.profile
+    }
+
+    /// Start the profile afresh.
+    pub fn reset_profile(&mut self) {
+        self.profile.reset();
     }
 
     /// Total momentum of the active particles (kg m/s).
@@ -1325,7 +1340,9 @@ impl Simulation {
     }
 
     fn update_geometry(&mut self, force_rebuild: bool) {
+        self.profile.enter(Phase::Ghosts);
         self.sync_ghosts();
+        self.profile.switch(Phase::Neighbours);
         let m = self.ghosts.x.len();
         let per_axis = self.options.h_per_axis;
         let rebuild = force_rebuild
@@ -1354,11 +1371,13 @@ impl Simulation {
                     })
             };
         if rebuild {
+            self.profile.switch(Phase::Ghosts);
             self.make_ghosts();
             self.sync_ghosts();
             if !self.ghosts.src.is_empty() {
                 self.prune_ghosts();
             }
+            self.profile.switch(Phase::Neighbours);
             self.refresh_boxes();
             let g = &self.ghosts;
             self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
@@ -1366,7 +1385,9 @@ impl Simulation {
             self.h_build.clone_from(&g.h);
             self.h_build3.clone_from(&g.h3);
             self.neighbour_builds += 1;
+            self.profile.switch(Phase::Geometry);
         } else {
+            self.profile.switch(Phase::Geometry);
             self.refresh_boxes();
         }
         let p = &self.particles;
@@ -1391,6 +1412,7 @@ impl Simulation {
                 f64::INFINITY
             };
         });
+        self.profile.exit();
     }
 
     /// Whether the deformation gradients F_i are carried: for the boxes that follow the
@@ -1609,7 +1631,9 @@ impl Simulation {
     /// Internal + dissipative + contact forces (N) per particle, and the powers
     /// (dissipated, external work rate of prescribed-velocity particles).
     fn forces(&mut self) -> (Vec<[f64; 3]>, f64, f64, f64) {
+        self.profile.enter(Phase::Contact);
         self.contact();
+        self.profile.exit();
         let p = &self.particles;
         let nb = &self.nb;
         let geo = &self.geo;
@@ -2157,6 +2181,9 @@ impl Simulation {
     /// Advance one time step. On an instability the state is restored to the start of
     /// the step and the error names the step, the particle and the quantity.
     pub fn step(&mut self) -> Result<(), SolverError> {
+        let active = self.particles.active.iter().filter(|&&a| a).count();
+        self.profile.begin_step(active);
+        self.profile.enter(Phase::Backup);
         let backup = (
             self.particles.clone(),
             self.accel.clone(),
@@ -2171,7 +2198,11 @@ impl Simulation {
             self.energies_live_since,
             self.on_plane.clone(),
         );
-        match self.try_step() {
+        self.profile.exit();
+        let result = self.try_step();
+        // an error returns from inside a phase
+        self.profile.unwind();
+        let result = match result {
             Ok(()) => Ok(()),
             Err(e) => {
                 (
@@ -2191,13 +2222,17 @@ impl Simulation {
                 self.update_geometry(true);
                 Err(e)
             }
-        }
+        };
+        self.profile.end_step();
+        result
     }
 
     fn try_step(&mut self) -> Result<(), SolverError> {
         let dt = self.dt;
         let step = self.step + 1;
+        self.profile.enter(Phase::Books);
         let held_work = self.held_velocity_change_work();
+        self.profile.exit();
         // kick, drift
         self.half_kick(dt);
         {
@@ -2227,10 +2262,14 @@ impl Simulation {
         if capture_loss.is_some() || step % u64::from(self.options.geometry_interval) == 0 {
             self.update_geometry(capture_loss.is_some());
         } else {
+            self.profile.enter(Phase::Ghosts);
             self.sync_ghosts();
+            self.profile.exit();
         }
         // strain rates at v^{n+1/2}, stress update
+        self.profile.enter(Phase::Gradient);
         self.compute_velocity_gradient();
+        self.profile.switch(Phase::Material);
         if self.tracks_deformation() {
             self.advance_deformation(dt);
         }
@@ -2238,12 +2277,15 @@ impl Simulation {
             self.follow_stretch();
         }
         let (wp, failed) = self.update_stress(dt);
+        self.profile.exit();
         if !failed.is_empty() {
             self.delete(&failed);
             self.update_geometry(true);
         }
         // forces at x^{n+1}, kick
+        self.profile.enter(Phase::Forces);
         let (f, diss_power, presc_power, contact_power) = self.forces();
+        self.profile.switch(Phase::Books);
         let g = self.options.gravity;
         let gravity_power = det_sum(self.particles.len(), |i| {
             let p = &self.particles;
@@ -2253,13 +2295,17 @@ impl Simulation {
                 0.0
             }
         });
+        self.profile.exit();
         self.set_accelerations(&f);
         self.half_kick(dt);
         // keep the images the mirror of the particles' end-of-step state (S6)
+        self.profile.enter(Phase::Ghosts);
         self.sync_ghosts();
+        self.profile.exit();
         self.time += dt;
         self.step = step;
         // books (powers at the half step, work over dt)
+        self.profile.enter(Phase::Books);
         self.energies.plastic_work += wp;
         self.energies.dissipated -= diss_power * dt;
         self.energies.dissipated += capture_loss.unwrap_or(0.0);
@@ -2281,6 +2327,7 @@ impl Simulation {
                 _ => self.dt,
             },
         };
+        self.profile.exit();
         Ok(())
     }
 

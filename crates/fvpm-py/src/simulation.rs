@@ -860,6 +860,22 @@ impl PySimulation {
         Ok(d)
     }
 
+    /// Wall time of the solver steps per phase since the start (s), as summary.json's
+    /// `profile`: `{phase}_s` for each phase (geometry, neighbours, gradient, forces,
+    /// material, contact, ghosts, books, backup, other), their sum step_s, steps and
+    /// particle_steps.
+    fn profile<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = self.run.sim.profile();
+        let d = PyDict::new(py);
+        for (phase, seconds, _) in p.entries() {
+            d.set_item(format!("{}_s", phase.name()), seconds)?;
+        }
+        d.set_item("step_s", p.total_seconds())?;
+        d.set_item("steps", p.steps() as f64)?;
+        d.set_item("particle_steps", p.particle_steps() as f64)?;
+        Ok(d)
+    }
+
     /// The recorded force rows of the indenter (a scratch recipe: at its
     /// output.force_interval, as in forces.csv; a general scene: the first tool's, at its
     /// output.interval), shape (M, 7), float64: t (s), tool position x, y, z (m), L, F,

@@ -1,15 +1,18 @@
 //! summary.json: the numbers of a run (SI units, keys end in their unit). Every run has
 //! the common keys and `tool_loads`; a scratch recipe adds the mid-slide loads and the
 //! groove, a general scene the keys of its earlier layout (`time_s`, `final_record`,
-//! `wall_time_s`, `failure`), which its readers use.
+//! `wall_time_s`, `failure`), which its readers use. `profile` holds the wall time of the
+//! solver steps per phase ([`crate::profile`]); a resumed run's counts from its resumption.
 
-use serde::Serialize;
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
 
 use super::dynamics::{AppliedLoad, ToolDynamics};
 use super::probes::{ForceRecord, HistoryRecord, ToolLoads};
 use super::Run;
 use crate::case::Indenter;
 use crate::post::topography::Groove;
+use crate::profile::StepProfile;
 use crate::solver::Energies;
 
 /// The loads recorded on one tool.
@@ -115,6 +118,33 @@ pub struct GeneralSummary {
     pub failure: Option<String>,
 }
 
+/// The solver steps' wall time per phase: `{phase}_s` for every phase of
+/// [`crate::profile::Phase::ALL`], their sum `step_s`, the profiled `steps`, the
+/// `particle_steps` (Σ over the steps of the active particles) and
+/// `us_per_particle_step` (µs of step time per particle-step).
+#[derive(Debug, Clone, Default)]
+pub struct ProfileSummary(pub StepProfile);
+
+impl Serialize for ProfileSummary {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let p = &self.0;
+        let mut map = serializer.serialize_map(None)?;
+        for (phase, seconds, _) in p.entries() {
+            map.serialize_entry(&format!("{}_s", phase.name()), &seconds)?;
+        }
+        map.serialize_entry("step_s", &p.total_seconds())?;
+        map.serialize_entry("steps", &p.steps())?;
+        map.serialize_entry("particle_steps", &p.particle_steps())?;
+        let per = if p.particle_steps() > 0 {
+            1e6 * p.total_seconds() / p.particle_steps() as f64
+        } else {
+            0.0
+        };
+        map.serialize_entry("us_per_particle_step", &per)?;
+        map.end()
+    }
+}
+
 /// Everything a run reports (SI units).
 #[derive(Debug, Clone, Serialize)]
 #[allow(non_snake_case)]
@@ -144,6 +174,8 @@ pub struct Summary {
     pub general: Option<GeneralSummary>,
     pub finished: bool,
     pub error: Option<String>,
+    /// Wall time of the steps per phase (of this part of a resumed run).
+    pub profile: ProfileSummary,
 }
 
 /// Mean and (population) standard deviation of `v`; NaN for none.
@@ -294,5 +326,6 @@ pub fn summary(
         general,
         finished: run.finished(),
         error,
+        profile: ProfileSummary(sim.profile().clone()),
     }
 }

@@ -232,6 +232,10 @@ class Simulation:
     def energies(self) -> dict[str, float]:
         """Energy books (J): kinetic, elastic, plastic_work, dissipated, external_work,
         removed, initial, scale, balance, relative_error."""
+    def profile(self) -> dict[str, float]:
+        """Wall time of the solver steps per phase (s): geometry_s, neighbours_s,
+        gradient_s, forces_s, material_s, contact_s, ghosts_s, books_s, backup_s, other_s,
+        their sum step_s, steps and particle_steps."""
     def forces(self) -> npt.NDArray[np.float64]:
         """Recorded force rows of the first tool, shape (M, 7): t, x, y, z, L, F, lateral
         (SI); (0, 7) without tools."""
