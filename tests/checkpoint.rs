@@ -359,8 +359,8 @@ fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // writes floats exactly) as the one captured, except for scratch the solver rebuilds
     // before use (the boxes, recomputed at every geometry update, the geometry's own-face
     // scratch, and the contact's moments and cell half-extents, recomputed at every step
-    // before the forces). A field added to Simulation but not carried by solver::state
-    // fails here.
+    // before the forces) and the wall-clock profile, which a resumed run starts afresh. A
+    // field added to Simulation but not carried by solver::state fails here.
     for half in [false, true] {
         restored_equals_captured(half);
     }
@@ -374,7 +374,13 @@ fn restored_equals_captured(half: bool) {
     second.sim.restore_state(first.sim.capture_state()).unwrap();
     let show = |r: &Run| {
         let mut t = format!("{:?}", r.sim);
-        for f in ["boxes", "own", "contact_moment", "surface_offset"] {
+        for f in [
+            "boxes",
+            "own",
+            "contact_moment",
+            "surface_offset",
+            "profile",
+        ] {
             t = strip_field(&t, f);
         }
         t

@@ -88,11 +88,17 @@ fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// summary.json without the numbers that depend on the machine (wall time, threads).
+/// summary.json without the numbers that depend on the machine (wall time, threads, the
+/// steps' wall time per phase).
 fn summary_without_timing(dir: &Path) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();
     let o = v.as_object_mut().unwrap();
-    for k in ["wall_seconds", "threads", "particle_steps_per_second"] {
+    for k in [
+        "wall_seconds",
+        "threads",
+        "particle_steps_per_second",
+        "profile",
+    ] {
         assert!(o.remove(k).is_some(), "summary.json has no {k}");
     }
     v
