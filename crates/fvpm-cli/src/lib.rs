@@ -4,7 +4,9 @@
 //! scene with `scene = "general"`) and writes its outputs;
 //! `fvpm check CASE.toml` validates it and prints what it implies; `fvpm resume
 //! DIR/checkpoint.h5` continues a run from its checkpoint; `fvpm plot OUT_DIR` redraws the
-//! pictures of a finished run from its files. Exit codes: 0 done, 2 bad input,
+//! pictures of a finished run from its files; `fvpm converge CASE.toml` runs the case at
+//! several resolutions and reports how far its loads are from converged
+//! (`fvpm_core::converge`). Exit codes: 0 done, 2 bad input,
 //! 3 numerical instability, 1 other errors.
 
 use std::io::IsTerminal;
@@ -13,6 +15,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use fvpm_core::converge;
 use fvpm_core::recipe::{self, LoadedAny};
 use fvpm_core::run::checkpoint::{self, CheckpointError};
 use fvpm_core::run::{Outputs, Run};
@@ -63,6 +66,20 @@ enum Command {
     /// the checkpoint's folder unless --out is given. --set is not allowed: the case is the
     /// checkpoint's.
     Resume { checkpoint: PathBuf },
+    /// Convergence study: run the case at --levels resolutions, its own the finest and
+    /// each coarser one with every spacing × --ratio, then report per level the spacing,
+    /// particles and loads, the observed order, the Richardson estimate and Roache's GCI
+    /// band (a table on stdout, OUT/converge.json, OUT/converge.png; level K's run in
+    /// OUT/level_K). OUT is --out, else `converge` in the case's output folder.
+    Converge {
+        case: PathBuf,
+        /// Number of resolutions (at least 3; the estimate uses the three finest).
+        #[arg(long, default_value_t = 3)]
+        levels: usize,
+        /// Spacing ratio between successive levels (> 1; the default is √2).
+        #[arg(long, default_value_t = converge::DEFAULT_RATIO)]
+        ratio: f64,
+    },
     /// Redraw the pictures of a finished run from the files in its output folder
     /// (forces.png, topography.png and profile.png of a scratch run, history.png of a
     /// general run), e.g. with other limits; prints the time spent drawing.
@@ -105,6 +122,7 @@ enum Action {
     Run,
     Check,
     Resume,
+    Converge,
 }
 
 /// Entry point of the `fvpm` binary (and of the tests that call the CLI in-process).
@@ -137,6 +155,7 @@ where
         (Some(Command::Run { case }), _) => (Action::Run, case.clone()),
         (Some(Command::Check { case }), _) => (Action::Check, case.clone()),
         (Some(Command::Resume { checkpoint }), _) => (Action::Resume, checkpoint.clone()),
+        (Some(Command::Converge { case, .. }), _) => (Action::Converge, case.clone()),
         (Some(Command::Plot { .. }), _) => unreachable!("handled above"),
         (None, Some(case)) => (Action::Run, case.clone()),
         (None, None) => {
@@ -170,6 +189,9 @@ where
             }
         };
     }
+    if let Some(Command::Converge { levels, ratio, .. }) = &cli.command {
+        return study(&path, *levels, *ratio, &cli.common);
+    }
     let loaded = match recipe::load_any(&path, &cli.common.set) {
         Ok(c) => c,
         Err(e) => {
@@ -179,12 +201,106 @@ where
     };
     let result = match action {
         Action::Check => check(&loaded),
-        Action::Run | Action::Resume => run(&loaded, &cli.common),
+        Action::Run | Action::Resume | Action::Converge => run(&loaded, &cli.common),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
             eprintln!("fvpm: {e:#}");
+            1
+        }
+    }
+}
+
+/// `fvpm converge`: plan every level (all validated before any runs), run each into
+/// OUT/level_K as `fvpm run` would, then write and print the report. The exit code.
+fn study(path: &Path, levels: usize, ratio: f64, common: &Common) -> i32 {
+    let file = path.display().to_string();
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("fvpm: {file}: cannot read: {e}");
+            return EXIT_BAD_INPUT;
+        }
+    };
+    let plan = match converge::plan(&text, &file, &common.set, levels, ratio) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("fvpm: converge: {e}");
+            return EXIT_BAD_INPUT;
+        }
+    };
+    let out = common.out.clone().unwrap_or_else(|| plan.default_dir(path));
+    let n = plan.levels.len();
+    let dirs: Vec<PathBuf> = (1..=n).map(|k| out.join(format!("level_{k}"))).collect();
+    let say = |line: String| {
+        if !common.quiet {
+            eprintln!("fvpm converge: {line}");
+        }
+    };
+    say(format!(
+        "{n} levels, ratio {ratio:.4}, the case's own resolution the finest → {}",
+        out.display()
+    ));
+    let t0 = Instant::now();
+    for (level, dir) in plan.levels.iter().zip(&dirs) {
+        let k = level.index;
+        say(format!(
+            "level {k}/{n}: Δx = {:.4e} m (spacings × {:.4}), as `{}`",
+            level.spacing,
+            level.factor,
+            converge::run_command(&file, &level.overrides, dir)
+        ));
+        if converge::finished_run(dir, level.text()) {
+            say(format!(
+                "level {k}/{n}: reusing the finished run of the same case in {}",
+                dir.display()
+            ));
+            continue;
+        }
+        let loaded = LoadedAny {
+            case: level.case.clone(),
+            file: path.to_path_buf(),
+        };
+        let one = Common {
+            out: Some(dir.clone()),
+            ..common.clone()
+        };
+        let t = Instant::now();
+        match run(&loaded, &one) {
+            Ok(0) => say(format!(
+                "level {k}/{n} done in {:.1} s ({:.1} s so far)",
+                t.elapsed().as_secs_f64(),
+                t0.elapsed().as_secs_f64()
+            )),
+            Ok(code) => {
+                eprintln!(
+                    "fvpm converge: level {k}/{n} did not finish: no estimate (its outputs are in {})",
+                    dir.display()
+                );
+                return code;
+            }
+            Err(e) => {
+                eprintln!("fvpm: converge: level {k}/{n}: {e:#}");
+                return 1;
+            }
+        }
+    }
+    let written = converge::Report::new(&file, &plan, &dirs)
+        .and_then(|report| report.write(&out).map(|files| (report, files)));
+    match written {
+        Ok((report, files)) => {
+            print!("{}", report.table());
+            let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+            say(format!(
+                "done in {:.1} s → {}",
+                t0.elapsed().as_secs_f64(),
+                names.join(", ")
+            ));
+            0
+        }
+        Err(e) => {
+            eprintln!("fvpm: converge: {e}");
             1
         }
     }

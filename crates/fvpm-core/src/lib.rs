@@ -21,6 +21,8 @@
 //!   ([`recipe::load_any`]), and the scratch recipe lowered into a general scene.
 //! - [`run`]: the one driver of every case ([`run::Run`]: `step_toward`, probes), its
 //!   output schedule and files ([`run::outputs`]), summary and checkpoints.
+//! - [`converge`]: convergence studies (`fvpm converge`): the levels of a case, the
+//!   observed order, the Richardson estimate and Roache's GCI band of its loads.
 //! - [`post`]: post-processing on a run's particles (the residual topography).
 //! - `plot` (cargo feature `plots`, on by default): the PNG pictures of a run's results,
 //!   drawn at its end or redrawn from its files (`fvpm plot`).
@@ -31,6 +33,7 @@
 pub mod case;
 pub mod cloud;
 pub mod contact;
+pub mod converge;
 pub mod error;
 pub mod general;
 pub mod geometry;

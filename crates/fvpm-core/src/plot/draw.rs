@@ -592,3 +592,136 @@ pub fn history_png(d: &HistoryData, limits: &Limits) -> Result<Vec<u8>, PlotErro
         )
     })
 }
+
+/// converge.png: one panel per quantity of a convergence study, its value against the
+/// spacing Δx of each level, with the Richardson estimate f∞ and the band f₃ ± U drawn at
+/// Δx = 0 (and the power law through the three finest levels when they converge
+/// monotonically); outside the asymptotic range the band is drawn in red and says so.
+pub fn converge_png(r: &crate::converge::Report) -> Result<Vec<u8>, PlotError> {
+    let panel_h = 480u32;
+    let n = r.quantities.len().max(1) as u32;
+    let height = panel_h * n;
+    let dx: Vec<f64> = r.levels.iter().map(|l| 1e6 * l.spacing_m).collect();
+    let x1 = 1.08 * dx.iter().copied().fold(0.0, f64::max);
+    let x0 = -0.06 * x1;
+    let panel = |area: &Area<'_>, q: &crate::converge::QuantityResult| -> Drawn {
+        let e = &q.estimate;
+        let (scale, unit) = if q.quantity.unit == "m" {
+            (1e6, "µm")
+        } else {
+            (1.0, q.quantity.unit.as_str())
+        };
+        let values: Vec<f64> = q.values.iter().map(|v| scale * v).collect();
+        let (finest, band) = (scale * e.finest, scale * e.band);
+        let f_inf = e.extrapolated.map(|f| scale * f);
+        let ys = values
+            .iter()
+            .copied()
+            .chain([finest - band, finest + band])
+            .chain(f_inf);
+        let (y0, y1) = range(ys, 0.12, None);
+        let caption = if r.title.is_empty() {
+            format!("{} against the spacing", q.quantity.name)
+        } else {
+            format!("{} against the spacing: {}", q.quantity.name, r.title)
+        };
+        let mut chart = framed(
+            area,
+            caption,
+            ((x0, x1), (y0, y1)),
+            (
+                "finest particle spacing Δx (µm)",
+                &format!("{} ({unit})", q.quantity.name),
+            ),
+        )?;
+        let level_colour = PALETTE[0];
+        chart
+            .draw_series(LineSeries::new(
+                dx.iter().copied().zip(values.iter().copied()),
+                level_colour.stroke_width(2),
+            ))?
+            .label(format!("levels (ratio {:.3})", r.ratio))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], level_colour.stroke_width(3))
+            });
+        chart.draw_series(
+            dx.iter()
+                .zip(&values)
+                .map(|(&x, &y)| Circle::new((x, y), 5, level_colour.filled())),
+        )?;
+        if let (Some(p), Some(f)) = (e.order, f_inf) {
+            let h3 = dx[dx.len() - 1];
+            let c = (finest - f) / h3.powf(p);
+            let fit_colour = PALETTE[2];
+            let curve: Vec<(f64, f64)> = (0..=100)
+                .map(|k| {
+                    let h = x1 / 1.08 * k as f64 / 100.0;
+                    (h, f + c * h.powf(p))
+                })
+                .collect();
+            chart
+                .draw_series(DashedLineSeries::new(
+                    curve,
+                    10,
+                    6,
+                    fit_colour.stroke_width(2),
+                ))?
+                .label(format!("f∞ + C Δx^p, observed order p = {p:.2}"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], fit_colour.stroke_width(3))
+                });
+        }
+        let band_colour = if e.asymptotic { BLACK } else { PALETTE[3] };
+        if band.is_finite() {
+            let (lo, hi) = (finest - band, finest + band);
+            let cap = 0.012 * (x1 - x0);
+            chart
+                .draw_series(once(PathElement::new(
+                    vec![(0.0, lo), (0.0, hi)],
+                    band_colour.stroke_width(3),
+                )))?
+                .label(if e.asymptotic {
+                    format!(
+                        "band f₃ ± U = {finest:.4} ± {band:.4} {unit} (GCI {:.1} %)",
+                        100.0 * e.relative_band
+                    )
+                } else {
+                    format!(
+                        "not in the asymptotic range: f₃ ± {:.2} × spread = {finest:.4} ± {band:.4} {unit}",
+                        crate::converge::SAFETY_FACTOR
+                    )
+                })
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x + 12, y - 8), (x + 12, y + 8)], band_colour.stroke_width(3))
+                });
+            for y in [lo, hi] {
+                chart.draw_series(once(PathElement::new(
+                    vec![(-cap, y), (cap, y)],
+                    band_colour.stroke_width(3),
+                )))?;
+            }
+        }
+        if let Some(f) = f_inf {
+            let colour = PALETTE[1];
+            chart
+                .draw_series(once(TriangleMarker::new((0.0, f), 9, colour.filled())))?
+                .label(format!("Richardson f∞ = {f:.4} {unit}"))
+                .legend(move |(x, y)| TriangleMarker::new((x + 12, y), 7, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(font(17))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .draw()?;
+        Ok(())
+    };
+    render("converge.png", (1200, height), |root| {
+        let areas = root.split_evenly((n as usize, 1));
+        for (area, q) in areas.iter().zip(&r.quantities) {
+            panel(area, q)?;
+        }
+        Ok(())
+    })
+}

@@ -5,7 +5,9 @@
 //!   with the descent, the averaging window and the mean ± std of summary.json),
 //!   `topography.png` (the residual height map with a colour bar and the mid-slide
 //!   cross-section) and `profile.png` (that cross-section with its groove metrics);
-//! * a general run: `history.png` (energies and tool forces against time).
+//! * a general run: `history.png` (energies and tool forces against time);
+//! * a convergence study (`fvpm converge`): `converge.png` (each load against the spacing,
+//!   with its Richardson estimate and band at Δx = 0, [`crate::converge`]).
 //!
 //! Each picture is drawn by one function from plain data ([`ScratchData`],
 //! [`HistoryData`]), which comes either from the run at its end or from its files
@@ -20,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 pub use colour::viridis;
 pub use data::{HistoryData, ScratchData, Table};
-pub use draw::{forces_png, history_png, profile_png, topography_png};
+pub use draw::{converge_png, forces_png, history_png, profile_png, topography_png};
 
 use crate::io::write_atomic;
 use crate::run::Run;
