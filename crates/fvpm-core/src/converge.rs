@@ -362,7 +362,7 @@ pub fn richardson(values: &[f64], ratio: f64) -> Result<Estimate, ConvergeError>
     let tail = d32 / (rho - 1.0);
     let band = fs * tail.abs();
     let mut flags = Vec::new();
-    if p < ORDER_RANGE[0] || p > ORDER_RANGE[1] {
+    if !(ORDER_RANGE[0]..=ORDER_RANGE[1]).contains(&p) {
         flags.push(format!(
             "observed order {p:.3} outside [{}, {}]: the levels may not be in the asymptotic range; treat the estimate with care",
             ORDER_RANGE[0], ORDER_RANGE[1]
