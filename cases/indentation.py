@@ -11,8 +11,10 @@ specimen; the normal load L at the depth delta below the undeformed flat surface
 fvpm runs the scratch recipe (cases/scratch.toml) with no slide, a slow descent (10 m/s:
 rho v^2 ~ 1 MPa against ~700 MPa of contact pressure) onto a hemispherical specimen of 2 mm
 radius (the FE specimen's size), damage off, and reads L at the end of the descent from
-forces.csv. Depth resolution follows the rule the issue asks for unless --dx is given:
-finest spacing dx = min(D/15, depth/4, a/8) with a = sqrt(2 R delta) (the contact radius).
+forces.csv. Without --dx the specimen's resolution is the scratch recipe's own depth rule
+(cases/README.md, [specimen]: dx = clamp(a/5, D/30, D/15) with a = sqrt(delta (2R - delta)) the
+contact radius, refined core 2.25 a), i.e. what a user gets at the default resolution; with
+--dx each spacing is set, with a refined core of max(3a, 8dx).
 
 Usage:  python3 cases/indentation.py [--depths 20 60] [--dx 26.67 13.3 ...] [--set KEY=VALUE ...]
         [--out DIR] [--force]
@@ -36,8 +38,9 @@ FE = {20: 17.39, 60: 50.44}  # N, validation-data §11
 
 
 def rule_dx(depth: float) -> float:
-    a = math.sqrt(2.0 * R * depth)
-    return min(2.0 * R / 15.0, depth / 4.0, a / 8.0)
+    """The recipe's depth rule (crates/fvpm-core/src/case.rs, depth_rule), for the table."""
+    a = math.sqrt(depth * (2.0 * R - depth))
+    return min(max(a / 5.0, 2.0 * R / 30.0), 2.0 * R / 15.0)
 
 
 def fvpm_bin() -> Path:
@@ -77,14 +80,18 @@ def main() -> int:
     for depth_um in args.depths:
         depth = depth_um * 1e-6
         a = math.sqrt(2.0 * R * depth)
-        spacings = [d * 1e-6 for d in args.dx] if args.dx else [rule_dx(depth)]
-        for dx in spacings:
-            tag = f"d{depth_um:g}_dx{dx * 1e6:.3g}" + ("_" + "_".join(s.replace("=", "-") for s in args.set) if args.set else "")
+        spacings = [d * 1e-6 for d in args.dx] if args.dx else [None]
+        for given in spacings:
+            dx = given if given is not None else rule_dx(depth)
+            tag = f"d{depth_um:g}_dx{dx * 1e6:.3g}" + ("" if given is not None else "_rule") + (
+                "_" + "_".join(s.replace("=", "-") for s in args.set) if args.set else "")
             out = base / tag.replace("/", "")
-            sets = [
+            # the refined core spans the plastic zone: three contact radii, at least 8 dx
+            resolution = [
                 f"specimen.finest_spacing={dx:.9g}",
-                # the refined core spans the plastic zone: three contact radii, at least 8 dx
                 f"specimen.refined_radius={max(3.0 * a, 8.0 * dx):.9g}",
+            ] if given is not None else []
+            sets = resolution + [
                 "specimen.scratch_length=0.0",
                 "specimen.total_radius=2e-3",
                 "indenter.start_x=0.0",
@@ -95,6 +102,7 @@ def main() -> int:
                 "output.force_interval=1e-7",
             ] + args.set
             summ = run(exe, out, sets, args.force)
+            dx = summ.get("finest_spacing_m") or dx
             load = end_load(out)
             ref = FE.get(int(round(depth_um)))
             err = f"{load / ref - 1.0:+.1%}" if ref else "—"

@@ -86,8 +86,9 @@ fn the_scratch_case_is_still_a_scratch_case() {
 }
 
 /// The depth rule of a scratch recipe without `finest_spacing` / `refined_radius`: at the
-/// seed's 60 µm it is the seed's D/15 and 250 µm; at 20 µm five spacings per contact radius
-/// a = √(h(2R − h)) = 87.2 µm; at 2 µm the floor D/30; given keys are kept as given.
+/// seed's 60 µm it is the seed's D/15 and a core of 2.25 a = 321 µm (the seed's was 250 µm);
+/// at 20 µm five spacings per contact radius a = √(h(2R − h)) = 87.2 µm; at 2 µm the floor
+/// D/30; given keys are kept as given.
 #[test]
 fn a_scratch_recipe_resolves_its_depth_unless_told_otherwise() {
     let path = validation_dir().join("../scratch.toml");
@@ -102,13 +103,13 @@ fn a_scratch_recipe_resolves_its_depth_unless_told_otherwise() {
     let a60 = (60e-6f64 * (400e-6 - 60e-6)).sqrt();
     assert!(rel(dx, 400e-6 / 15.0), "60 µm: Δx = {dx:e}");
     assert!(
-        rel(r, 1.75 * a60) && (r - 250e-6).abs() < 0.1e-6,
+        rel(r, 2.25 * a60) && (r - 321.3e-6).abs() < 0.1e-6,
         "60 µm: r = {r:e}"
     );
     let (dx, r) = spec(&["indenter.depth=20e-6"]);
     let a20 = (20e-6f64 * (400e-6 - 20e-6)).sqrt();
     assert!(
-        rel(dx, a20 / 5.0) && rel(r, 1.75 * a20),
+        rel(dx, a20 / 5.0) && rel(r, 2.25 * a20),
         "20 µm: {dx:e}, {r:e}"
     );
     let (dx, _) = spec(&["indenter.depth=2e-6"]);

@@ -69,7 +69,7 @@ fn load_controlled_scratch_finds_the_depth_of_the_depth_controlled_one() {
 /// dependence of the carried cell at this coarse resolution (the depth is half a spacing),
 /// not of the controller (`docs/validation.md`).
 #[test]
-#[ignore = "misses with the carried contact cell at D/5: +16.8 % (docs/validation.md)"]
+#[ignore = "misses with the carried contact cell at D/5: +16.2 % with α = 3 (+16.8 % with α = 1; docs/validation.md)"]
 fn load_control_agrees_with_the_default_contact() {
     depth_and_load_control_agree(&[]);
 }

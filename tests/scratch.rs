@@ -295,7 +295,7 @@ fn deep_scratch_at_large_plastic_strain_stays_stable() {
 
 /// Stability where methods fail, at the contact: a stiff and heavily damped penalty
 /// (α = 4, ζ = 0.5) on the coarse deep scratch at the seed's CFL 1. Without the
-/// contact-aware time step (T1, `docs/theory.md` §3) the explicit damper of the surface
+/// contact-aware time step (C3, `docs/theory.md` §3) the explicit damper of the surface
 /// particles is beyond its stability limit and the run stops in the descent (energy balance
 /// error 27 % at step 60); with it the run ends with its books closed within 5 %.
 #[test]

@@ -223,22 +223,31 @@ pub fn contact_radius(radius: f64, depth: f64) -> f64 {
     (depth * (2.0 * radius - depth)).max(0.0).sqrt()
 }
 
+/// The depth rule's refined core in contact radii ([`depth_rule`]).
+pub const REFINED_CORE_PER_CONTACT_RADIUS: f64 = 2.25;
+
 /// The specimen's resolution by the depth rule, for a sphere of radius R at the depth h:
 ///
 /// ```text
-/// Δx₀ = clamp(a/5, D/30, D/15),   r_refined = 1.75 a,   a = √(h(2R − h)), D = 2R
+/// Δx₀ = clamp(a/5, D/30, D/15),   r_refined = 2.25 a,   a = √(h(2R − h)), D = 2R
 /// ```
 ///
 /// At least five spacings per contact radius: the quasi-static indentation of the FE
 /// reference reads −3.3 % at a/Δx = 4.5 (20 µm) and −4.3 % at 5.8 (60 µm), −7.6 % and
 /// −8.9 % at 3.4 and 3.9 (`docs/validation.md`). Never coarser than the seed's D/15, never
 /// finer than D/30 (the cost grows as Δx⁻⁴; below it a/Δx falls under 5, which the run's
-/// report states). The refined core reaches 1.75 a from the centre line (the seed's 250 µm
-/// at its 60 µm). Returns (finest spacing, refined radius) in m.
+/// report states). The refined core holds the plastic zone out to 2.25 a from the centre
+/// line: at 60 µm and D/15 the indentation reads −6.5, −5.3, −4.8, −4.7, −4.5 % with the
+/// core at 1.75, 2, 2.25, 2.5 and 3 a, so 2.25 a is where widening stops paying (321 µm
+/// at the seed's 60 µm, where the seed used 250 µm). Returns (finest spacing, refined
+/// radius) in m.
 pub fn depth_rule(radius: f64, depth: f64) -> (f64, f64) {
     let a = contact_radius(radius, depth);
     let d = 2.0 * radius;
-    ((a / 5.0).clamp(d / 30.0, d / 15.0), 1.75 * a)
+    (
+        (a / 5.0).clamp(d / 30.0, d / 15.0),
+        REFINED_CORE_PER_CONTACT_RADIUS * a,
+    )
 }
 
 /// Deserialise a scratch recipe from its effective table and text; a `[specimen]` that

@@ -19,7 +19,7 @@
 //! with M = ρ0 c_p² the P-wave modulus, ℓ_i = (m_i/ρ0)^{1/3} the particle size and α the
 //! stiffness factor ([`DEFAULT_STIFFNESS`] = 3): then √(k_i/m_i) = √α c_p/ℓ_i. The solver
 //! limits the time step of the particles in or near contact by the spring's frequency on
-//! the contact point's effective mass and by its damper ([`NearContact`], T1 in
+//! the contact point's effective mass and by its damper ([`NearContact`], C3 in
 //! `docs/theory.md` §3).
 //! Only particles with exposed area (a_i > 0, from the geometry sweep) are candidates, so
 //! subsurface particles whose boxes reach near the surface are not loaded directly.
@@ -89,9 +89,9 @@ pub struct Plane {
 
 /// The default penalty stiffness factor α (k = α ρ0 c_p² ℓ). The spring's own compliance,
 /// about ℓ/α of material, costs Hertz 6 % at a/Δx = 4 with α = 1, 0.9 % with α = 3. The
-/// solver's contact-aware time step (T1, `docs/theory.md` §3) keeps a stiffer spring stable
+/// solver's contact-aware time step (C3, `docs/theory.md` §3) keeps a stiffer spring stable
 /// and its books closed: on the coarse deep scratch at CFL 1, α = 3 books 2.8 % at 1.14× the
-/// steps of α = 1 (before T1: α ≥ 3 stopped; `docs/validation.md`).
+/// steps of α = 1 (before C3: α ≥ 3 stopped; `docs/validation.md`).
 pub const DEFAULT_STIFFNESS: f64 = 3.0;
 
 /// A particle whose contact point is within this many particle sizes ℓ_i of a tool (or

@@ -961,7 +961,8 @@ mod tests {
             // the refined core is a physical size: the same at every level
             assert!(close(
                 c.specimen.refined_radius,
-                1.75 * crate::case::contact_radius(200e-6, 60e-6),
+                crate::case::REFINED_CORE_PER_CONTACT_RADIUS
+                    * crate::case::contact_radius(200e-6, 60e-6),
                 1e-12
             ));
         }

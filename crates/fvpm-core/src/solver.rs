@@ -414,7 +414,7 @@ fn cell_half_extents(
     })
 }
 
-/// The stable step of a particle in penalty contact (T1 in `docs/theory.md` §3), given its
+/// The stable step of a particle in penalty contact (C3 in `docs/theory.md` §3), given its
 /// CFL-1 step Δt₀, the contact spring's squared frequency ω_c² = k W (k the spring, W the
 /// inverse effective mass of its contact point, [`Simulation::contact_stiffness_rate`])
 /// and the spring's damping ratio ζ_c on that mass. Two limits: (i) Δt₀ = ℓ/c_p resolves
@@ -700,7 +700,7 @@ pub struct Simulation {
     accel: Vec<[f64; 3]>,
     contact_force: Vec<[f64; 3]>,
     /// Per particle, the penalty springs it is in or near contact with (at the last contact
-    /// evaluation), for the time step (T1 in `docs/theory.md` §3).
+    /// evaluation), for the time step (C3 in `docs/theory.md` §3).
     near_contact: Vec<contact::NearContact>,
     /// Σ_tools F ⊗ r per particle (N·m): the contact forces' moments about the centres, for
     /// their balanced application (C2).
@@ -2642,7 +2642,7 @@ mod contact_cell_tests {
         }
     }
 
-    /// The damped limit of T1 is the stability boundary of the scheme as the solver runs
+    /// The damped limit of C3 is the stability boundary of the scheme as the solver runs
     /// it: kick–drift–kick, the force (spring and damper) evaluated after the drift with
     /// the half-step velocity. A damped oscillator (ω = 1) stepped at 0.99 × the limit stays
     /// bounded, at 1.02 × it grows; and a particle in no contact keeps its CFL step.
