@@ -358,8 +358,9 @@ fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // a guard for the solver's future fields: the restored Simulation prints (Debug, which
     // writes floats exactly) as the one captured, except for scratch the solver rebuilds
     // before use (the boxes, recomputed at every geometry update, the geometry's own-face
-    // scratch, and the contact's moments and cell half-extents, recomputed at every step
-    // before the forces) and the wall-clock profile, which a resumed run starts afresh. A
+    // scratch, and the contact's moments, cell half-extents and near-contact springs,
+    // recomputed at every step before the forces and the next time step) and the
+    // wall-clock profile, which a resumed run starts afresh. A
     // field added to Simulation but not carried by solver::state fails here.
     for half in [false, true] {
         restored_equals_captured(half);
@@ -379,6 +380,7 @@ fn restored_equals_captured(half: bool) {
             "own",
             "contact_moment",
             "surface_offset",
+            "near_contact",
             "profile",
         ] {
             t = strip_field(&t, f);
