@@ -51,7 +51,9 @@ fn bench_cloud(c: &mut Criterion, name: &str, make: &dyn Fn(usize) -> Cloud) {
         let mut out = Neighbours::default();
         group.bench_with_input(BenchmarkId::new("grid_parallel_reuse", n), &n, |b, _| {
             b.iter(|| {
-                search.build_into(black_box(&lo), black_box(&hi), &active, 0.0, &mut out);
+                search
+                    .build_into(black_box(&lo), black_box(&hi), &active, 0.0, &mut out)
+                    .unwrap();
                 out.index.len()
             })
         });

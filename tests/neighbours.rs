@@ -333,8 +333,11 @@ fn reused_search_matches_fresh_builds_across_clouds() {
     for round in 0..2 {
         for c in &clouds {
             let skin = if round == 0 { 0.0 } else { 2e-6 };
-            pool.install(|| parallel.build_into(&c.lo, &c.hi, &c.active, skin, &mut out_p));
-            serial.build_into(&c.lo, &c.hi, &c.active, skin, &mut out_s);
+            pool.install(|| parallel.build_into(&c.lo, &c.hi, &c.active, skin, &mut out_p))
+                .unwrap();
+            serial
+                .build_into(&c.lo, &c.hi, &c.active, skin, &mut out_s)
+                .unwrap();
             let fresh = build_serial(&c.lo, &c.hi, &c.active, skin);
             assert_eq!(out_p, fresh);
             assert_eq!(out_s, fresh);

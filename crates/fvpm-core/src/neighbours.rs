@@ -254,7 +254,7 @@ pub fn build_naive(lo: &[[f64; 3]], hi: &[[f64; 3]], active: &[bool], skin: f64)
 /// let hi = vec![[1.0; 3], [2.0, 1.0, 1.0]];
 /// let mut search = NeighbourSearch::new();
 /// let mut nb = Neighbours::default();
-/// search.build_into(&lo, &hi, &[true, true], 0.0, &mut nb); // faces touch: one pair
+/// search.build_into(&lo, &hi, &[true, true], 0.0, &mut nb).unwrap(); // faces touch: one pair
 /// assert_eq!(nb.pair_count(), 1);
 /// ```
 pub struct NeighbourSearch {
@@ -313,15 +313,19 @@ impl NeighbourSearch {
         skin: f64,
     ) -> Neighbours {
         let mut out = Neighbours::default();
-        self.build_into(lo, hi, active, skin, &mut out);
+        if let Err(e) = self.build_into(lo, hi, active, skin, &mut out) {
+            panic!("neighbours: {e}");
+        }
         out
     }
 
     /// The neighbour list of the boxes, written into `out` (whose previous contents are
-    /// replaced; its vectors are reused). Same criterion and result as [`build`].
+    /// replaced; its vectors are reused). Same criterion and result as [`build`]; a list
+    /// too long for its 32-bit entries is an error (counted before anything is allocated;
+    /// `out` is then left empty).
     ///
     /// # Panics
-    /// As [`build`].
+    /// If `lo`, `hi` and `active` differ in length, or if N > `u32::MAX`.
     pub fn build_into(
         &mut self,
         lo: &[[f64; 3]],
@@ -329,7 +333,7 @@ impl NeighbourSearch {
         active: &[bool],
         skin: f64,
         out: &mut Neighbours,
-    ) {
+    ) -> Result<(), NeighbourError> {
         let n = check_inputs(lo, hi, active, skin);
         let parallel = self.parallel;
         let n_levels = self.build_levels(lo, hi, active, skin);
@@ -382,7 +386,10 @@ impl NeighbourSearch {
                 out.offsets.push(total);
             }
         }
-        assert_entries_fit(total);
+        if let Err(e) = entries_fit(total) {
+            *out = Neighbours::default();
+            return Err(e);
+        }
         if parallel {
             // Every entry is overwritten below: only newly added slots need a value.
             out.index.truncate(total);
@@ -409,6 +416,7 @@ impl NeighbourSearch {
         out.rev.truncate(total); // every entry is overwritten
         out.rev.resize(total, 0);
         rev_by_search(&out.offsets, &out.index, &mut out.rev, parallel);
+        Ok(())
     }
 
     /// Put the active particles into levels and build one grid per non-empty level; returns
@@ -525,11 +533,30 @@ fn check_inputs(lo: &[[f64; 3]], hi: &[[f64; 3]], active: &[bool], skin: f64) ->
     n
 }
 
+/// Why a neighbour list could not be built.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NeighbourError {
+    /// More overlapping pairs than the list's 32-bit entry indices can address (boxes far
+    /// larger than their spacing, or a body collapsed onto itself).
+    #[error("{entries} neighbour entries exceed the 32-bit range ({} at most): the boxes overlap far more neighbours than a lattice's (about 26 each)", u32::MAX)]
+    TooManyEntries { entries: usize },
+}
+
+fn entries_fit(entries: usize) -> Result<(), NeighbourError> {
+    if entries <= ENTRY_LIMIT {
+        Ok(())
+    } else {
+        Err(NeighbourError::TooManyEntries { entries })
+    }
+}
+
+/// The most entries a list can hold (`rev` and `index` are 32-bit).
+const ENTRY_LIMIT: usize = u32::MAX as usize;
+
 fn assert_entries_fit(entries: usize) {
-    assert!(
-        entries <= u32::MAX as usize,
-        "neighbours: {entries} entries exceed the 32-bit range of rev"
-    );
+    if let Err(e) = entries_fit(entries) {
+        panic!("neighbours: {e}");
+    }
 }
 
 /// `lo - skin`, exactly `lo` (no arithmetic) when `skin == 0`.
@@ -1247,7 +1274,7 @@ mod tests {
             }
             let act: Vec<bool> = (0..n).map(|_| rnd() < 0.9).collect();
             for skin in [0.0, 0.01] {
-                search.build_into(&lo, &hi, &act, skin, &mut out);
+                search.build_into(&lo, &hi, &act, skin, &mut out).unwrap();
                 assert_eq!(
                     out,
                     build_naive(&lo, &hi, &act, skin),
@@ -1291,5 +1318,23 @@ mod tests {
         let (l2, h2) = cube([1e12, 1e12, -1e12], 1e-9);
         let nb = all_builds(&[l0, l1, l2], &[h0, h1, h2], &[true; 3], 0.0);
         assert_eq!(pairs_of(&nb), vec![(1, 2)]);
+    }
+
+    /// The entry limit is an error, not a panic, on the solver's path: one entry past the
+    /// 32-bit range is refused with the count named, the range itself is accepted.
+    #[test]
+    fn a_list_past_the_entry_range_is_an_error() {
+        assert_eq!(entries_fit(ENTRY_LIMIT), Ok(()));
+        let e = entries_fit(ENTRY_LIMIT + 1).unwrap_err();
+        assert_eq!(
+            e,
+            NeighbourError::TooManyEntries {
+                entries: ENTRY_LIMIT + 1
+            }
+        );
+        assert!(
+            e.to_string().starts_with("4294967296 neighbour entries"),
+            "{e}"
+        );
     }
 }

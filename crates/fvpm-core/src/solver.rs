@@ -671,6 +671,12 @@ pub enum SolverError {
         id: u64,
         plane: usize,
     },
+    #[error("neighbour search after step {step}: {source}")]
+    Neighbours {
+        step: u64,
+        #[source]
+        source: neighbours::NeighbourError,
+    },
 }
 
 /// The solver: particle state, materials, tools, geometry buffers and books.
@@ -1053,7 +1059,7 @@ impl Simulation {
         // sorted, for the capture's lookup (S6′)
         sim.on_plane.sort_unstable();
         sim.tool_forces = vec![[0.0; 3]; sim.tools.len()];
-        sim.update_geometry(true);
+        sim.update_geometry(true)?;
         if setup.cell_volume.is_empty() || !sim.options.cell_mass {
             for i in 0..n {
                 sim.particles.mass[i] = sim.particles.rho[i] * sim.geo.volume[i];
@@ -1325,11 +1331,23 @@ impl Simulation {
     /// so its Γ with the real particles. [`Self::make_ghosts`] takes the generous reach
     /// 4 h_max, which on a graded specimen is set by the coarsest hull; this prunes it to
     /// the two-hop neighbourhood with one extra neighbour search per rebuild.
-    fn prune_ghosts(&mut self) {
+    fn prune_ghosts(&mut self) -> Result<(), SolverError> {
         let n = self.particles.len();
         self.refresh_boxes();
         let g = &self.ghosts;
-        let nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
+        let mut nb = Neighbours::default();
+        neighbours::NeighbourSearch::new()
+            .build_into(
+                &self.boxes.lo,
+                &self.boxes.hi,
+                &g.active,
+                self.skin,
+                &mut nb,
+            )
+            .map_err(|source| SolverError::Neighbours {
+                step: self.step,
+                source,
+            })?;
         let m = g.src.len();
         let hop1: Vec<bool> = (0..m)
             .map(|k| nb.row(n + k).any(|e| (nb.index[e] as usize) < n))
@@ -1348,6 +1366,7 @@ impl Simulation {
         g.src = kept.iter().map(|&k| g.src[k]).collect();
         g.plane = kept.iter().map(|&k| g.plane[k]).collect();
         self.sync_ghosts();
+        Ok(())
     }
 
     /// Copy the real particles into the extended arrays and place their ghosts.
@@ -1411,7 +1430,7 @@ impl Simulation {
         }
     }
 
-    fn update_geometry(&mut self, force_rebuild: bool) {
+    fn update_geometry(&mut self, force_rebuild: bool) -> Result<(), SolverError> {
         self.profile.enter(Phase::Ghosts);
         self.sync_ghosts();
         self.profile.switch(Phase::Neighbours);
@@ -1447,12 +1466,31 @@ impl Simulation {
             self.make_ghosts();
             self.sync_ghosts();
             if !self.ghosts.src.is_empty() {
-                self.prune_ghosts();
+                if let Err(e) = self.prune_ghosts() {
+                    self.profile.exit();
+                    return Err(e);
+                }
             }
             self.profile.switch(Phase::Neighbours);
             self.refresh_boxes();
             let g = &self.ghosts;
-            self.nb = neighbours::build(&self.boxes.lo, &self.boxes.hi, &g.active, self.skin);
+            let built = neighbours::NeighbourSearch::new().build_into(
+                &self.boxes.lo,
+                &self.boxes.hi,
+                &g.active,
+                self.skin,
+                &mut self.nb,
+            );
+            match built {
+                Ok(()) => {}
+                Err(source) => {
+                    self.profile.exit();
+                    return Err(SolverError::Neighbours {
+                        step: self.step,
+                        source,
+                    });
+                }
+            }
             self.x_build.clone_from(&g.x);
             self.h_build.clone_from(&g.h);
             self.h_build3.clone_from(&g.h3);
@@ -1485,6 +1523,7 @@ impl Simulation {
             };
         });
         self.profile.exit();
+        Ok(())
     }
 
     /// Whether the deformation gradients F_i are carried: for the boxes that follow the
@@ -2295,7 +2334,9 @@ impl Simulation {
                     self.energies_live_since,
                     self.on_plane,
                 ) = backup;
-                self.update_geometry(true);
+                // the geometry of the state before the step was built once already; if it
+                // cannot be rebuilt now, the step's own error is still the one to report
+                let _ = self.update_geometry(true);
                 Err(e)
             }
         };
@@ -2336,7 +2377,7 @@ impl Simulation {
         }
         let capture_loss = self.capture_at_planes();
         if capture_loss.is_some() || step % u64::from(self.options.geometry_interval) == 0 {
-            self.update_geometry(capture_loss.is_some());
+            self.update_geometry(capture_loss.is_some())?;
         } else {
             self.profile.enter(Phase::Ghosts);
             self.sync_ghosts();
@@ -2356,7 +2397,7 @@ impl Simulation {
         self.profile.exit();
         if !failed.is_empty() {
             self.delete(&failed);
-            self.update_geometry(true);
+            self.update_geometry(true)?;
         }
         // forces at x^{n+1}, kick
         self.profile.enter(Phase::Forces);

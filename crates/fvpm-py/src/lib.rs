@@ -158,7 +158,8 @@ impl From<BindingError> for PyErr {
                         | SolverError::TooFast { .. }
                         | SolverError::EnergyDrift { .. }
                         | SolverError::Isolated { .. }
-                        | SolverError::CrossedPlane { .. } => FvpmInstabilityError::new_err(msg),
+                        | SolverError::CrossedPlane { .. }
+                        | SolverError::Neighbours { .. } => FvpmInstabilityError::new_err(msg),
                         SolverError::BadOption { .. }
                         | SolverError::BadSetup(_)
                         | SolverError::Material { .. }
