@@ -417,6 +417,14 @@ fn check(loaded: &LoadedAny) -> Result<i32> {
     println!("time step       {dt:.3e} s (CFL {})", run.sim.options.cfl);
     println!("end time        {end:.3e} s");
     println!("steps           ~{est_steps:.0}");
+    if !run.sim.tools.is_empty() {
+        // C3 (docs/theory.md §3): the step of the particles in contact follows the penalty
+        // spring, which the step at t = 0 does not yet see; the seed case (α = 3) took
+        // 16 814 steps where this estimate gives 12 012
+        println!(
+            "                (from the step at t = 0; particles in contact with a tool step shorter: the seed case takes ~1.4× this)"
+        );
+    }
     println!(
         "memory          ~{:.0} MB",
         (n as f64 * 600.0 + entries as f64 * 48.0) / 1e6
