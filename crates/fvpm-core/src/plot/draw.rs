@@ -124,6 +124,27 @@ fn font(size: u32) -> FontDesc<'static> {
 type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// The series legend of every picture: a light box at `position`, labels of `size` px.
+fn legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    size: u32,
+) -> Drawn
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(font(size))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
+    Ok(())
+}
+
 /// A label at `at` (chart coordinates), shifted by `shift` pixels.
 fn label(
     chart: &mut Chart<'_, '_>,
@@ -258,13 +279,7 @@ pub fn forces_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError
                 ))?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(font(18))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, 18)?;
         Ok(())
     })
 }
@@ -569,13 +584,7 @@ pub fn history_png(d: &HistoryData, limits: &Limits) -> Result<Vec<u8>, PlotErro
                     PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font(font(16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft, 16)?;
         Ok(())
     };
     render("history.png", (1200, height), |root| {
@@ -708,13 +717,7 @@ pub fn converge_png(r: &crate::converge::Report) -> Result<Vec<u8>, PlotError> {
                 .label(format!("Richardson f∞ = {f:.4} {unit}"))
                 .legend(move |(x, y)| TriangleMarker::new((x + 12, y), 7, colour.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(font(17))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, 17)?;
         Ok(())
     };
     render("converge.png", (1200, height), |root| {
