@@ -102,6 +102,11 @@ fn fingerprint(s: &SolverState, d: &Run) -> Vec<u64> {
     s.beta.iter().flatten().copied().for_each(&mut f);
     s.ell.iter().copied().for_each(&mut f);
     s.volume.iter().copied().for_each(&mut f);
+    s.own.iter().copied().for_each(&mut f);
+    s.sweep_rel.iter().flatten().copied().for_each(&mut f);
+    s.sweep_valid
+        .iter()
+        .for_each(|&v| f(f64::from(u8::from(v))));
     s.x_build.iter().flatten().copied().for_each(&mut f);
     s.neighbours.index.iter().for_each(|&k| f(f64::from(k)));
     let loads = &d.probes.tool_loads[0];
@@ -166,7 +171,11 @@ fn resume_of_a_load_controlled_run_is_bit_identical() {
     // over 0.1 µs, in the half model
     resume_is_bit_identical_with(
         true,
-        &["indenter.load_control={ axis = \"z\", load = 5.0, ramp_time = 1e-7 }"],
+        &[
+            "indenter.load_control={ axis = \"z\", load = 5.0, ramp_time = 1e-7 }",
+            // a thin skin, so that the 120 steps rebuild the list after the checkpoint
+            "solver.skin_fraction=0.1",
+        ],
         "resume-bit-identical-load-control",
     );
 }
@@ -357,8 +366,8 @@ fn strip_field(text: &str, name: &str) -> String {
 fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // a guard for the solver's future fields: the restored Simulation prints (Debug, which
     // writes floats exactly) as the one captured, except for scratch the solver rebuilds
-    // before use (the boxes, recomputed at every geometry update, the geometry's own-face
-    // scratch, and the contact's moments, cell half-extents and near-contact springs,
+    // before use (the boxes, recomputed at every geometry update, the neighbour list
+    // before the last rebuild and the pair forces, both buffers, and the contact's moments, cell half-extents and near-contact springs,
     // recomputed at every step before the forces and the next time step) and the
     // wall-clock profile, which a resumed run starts afresh. A
     // field added to Simulation but not carried by solver::state fails here.
@@ -377,7 +386,8 @@ fn restored_equals_captured(half: bool) {
         let mut t = format!("{:?}", r.sim);
         for f in [
             "boxes",
-            "own",
+            "nb_old",
+            "pair_flux",
             "contact_moment",
             "surface_offset",
             "near_contact",

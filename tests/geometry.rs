@@ -561,3 +561,156 @@ mod properties {
         }
     }
 }
+
+// ---------------------------------------------------------------- the lagged sweep (G2)
+
+/// Sweep a cloud once with the lag on (every row is new, so all are swept).
+fn lagged_start(
+    x: &[[f64; 3]],
+    h: &[f64],
+    tol: f64,
+) -> (Neighbours, Geometry, fvpm_core::geometry::SweepMemory) {
+    let b = Boxes::new(x, h);
+    let nb = naive_neighbours(&b.lo, &b.hi);
+    let active = vec![true; x.len()];
+    let mut g = Geometry::default();
+    let mut mem = fvpm_core::geometry::SweepMemory::default();
+    let swept =
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, x, &active, &nb);
+    assert_eq!(swept, x.len(), "a first lagged sweep sweeps every row");
+    assert_eq!(
+        g,
+        compute(&b, x, &active, &nb),
+        "a full lagged sweep is the exact one"
+    );
+    (nb, g, mem)
+}
+
+#[test]
+fn the_lagged_sweep_keeps_rows_that_did_not_move_relative_to_each_other() {
+    let (x, h) = random_cloud(11, 4, 0.75, 1.5);
+    let tol = 1e-3;
+    let (nb, mut g, mut mem) = lagged_start(&x, &h, tol);
+    let before = g.clone();
+    // a common translation, far above the tolerance: nothing is swept, nothing changes,
+    // and the stored geometry is the exact one of the moved cloud up to round-off
+    let shift = [0.37, -0.21, 0.55];
+    let moved: Vec<[f64; 3]> = x
+        .iter()
+        .map(|p| std::array::from_fn(|a| p[a] + shift[a]))
+        .collect();
+    let b = Boxes::new(&moved, &h);
+    let active = vec![true; x.len()];
+    let swept =
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    assert_eq!(swept, 0);
+    assert_eq!(g.gamma, before.gamma);
+    let exact = compute(&b, &moved, &active, &nb);
+    for i in 0..x.len() {
+        let v = exact.volume[i];
+        assert!(
+            (g.volume[i] - v).abs() <= 1e-12 * v,
+            "V_{i}: kept {} against exact {v}",
+            g.volume[i]
+        );
+    }
+}
+
+#[test]
+fn the_lagged_sweep_sweeps_exactly_the_rows_a_moved_box_belongs_to() {
+    let (x, h) = random_cloud(12, 4, 0.75, 1.5);
+    let tol = 1e-3;
+    let (nb, mut g, mut mem) = lagged_start(&x, &h, tol);
+    let before = g.clone();
+    let k = x.len() / 2;
+    let mut moved = x.clone();
+    moved[k][1] += 0.01 * h[k]; // ten times the tolerance
+    let b = Boxes::new(&moved, &h);
+    let active = vec![true; x.len()];
+    let swept =
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    // row k and every row that names k
+    let rows: Vec<usize> = (0..x.len())
+        .filter(|&p| p == k || nb.row(p).any(|e| nb.index[e] as usize == k))
+        .collect();
+    assert_eq!(swept, rows.len());
+    let exact = compute(&b, &moved, &active, &nb);
+    for p in 0..x.len() {
+        let r = nb.row(p);
+        let want = if rows.contains(&p) { &exact } else { &before };
+        assert_eq!(
+            g.gamma[r.clone()],
+            want.gamma[r.clone()],
+            "row {p} (swept: {})",
+            rows.contains(&p)
+        );
+        assert_eq!(g.moment[r.clone()], want.moment[r]);
+        assert_eq!(g.boundary[p], want.boundary[p]);
+    }
+}
+
+#[test]
+fn the_lagged_geometry_errs_by_the_order_of_its_tolerance() {
+    // a strain of 0.5 tol everywhere: no row is swept; the kept geometry is the exact one
+    // of the unstrained cloud, so it differs from the strained cloud's by O(strain)
+    let (x, h) = random_cloud(13, 4, 0.75, 1.5);
+    let tol = 1e-3;
+    let (nb, mut g, mut mem) = lagged_start(&x, &h, tol);
+    // lengths relative to the smallest half-width: every offset (≤ 2 h_max + skin) moves
+    // by strain × offset, which must stay ≤ tol × h_p
+    let hmin = h.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hmax = h.iter().cloned().fold(0.0, f64::max);
+    let strain = 0.5 * tol * hmin / (4.0 * hmax);
+    let moved: Vec<[f64; 3]> = x
+        .iter()
+        .map(|p| [p[0] * (1.0 + strain), p[1], p[2]])
+        .collect();
+    let b = Boxes::new(&moved, &h);
+    let active = vec![true; x.len()];
+    let swept =
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    assert_eq!(swept, 0);
+    let exact = compute(&b, &moved, &active, &nb);
+    let mut worst: f64 = 0.0;
+    for e in 0..nb.index.len() {
+        let p = (0..x.len()).find(|&p| nb.row(p).contains(&e)).unwrap();
+        let face = (2.0 * h[p]).powi(2);
+        worst = worst.max(norm(std::array::from_fn(|a| g.gamma[e][a] - exact.gamma[e][a])) / face);
+    }
+    // the exact Γ moves by about the strain times the face area; the lag must not err by
+    // more than a small multiple of that, and it must err (the test can fail both ways)
+    assert!(worst > 0.0, "the strain did not change Γ");
+    assert!(
+        worst <= 10.0 * strain,
+        "lag error {worst:e} for a strain {strain:e}"
+    );
+}
+
+#[test]
+fn the_lagged_sweep_carries_unchanged_rows_across_a_rebuild() {
+    let (x, h) = random_cloud(14, 4, 0.75, 1.5);
+    let tol = 1e-3;
+    let (nb, mut g, mut mem) = lagged_start(&x, &h, tol);
+    let before = g.clone();
+    // a rebuild with a skin: some rows gain entries (boxes within the skin), the others
+    // are unchanged and are carried over with their numbers
+    let b = Boxes::new(&x, &h);
+    let active = vec![true; x.len()];
+    let new = fvpm_core::geometry::neighbours::build(&b.lo, &b.hi, &active, 0.05);
+    let changed = (0..x.len())
+        .filter(|&p| nb.index[nb.row(p)] != new.index[new.row(p)])
+        .count();
+    assert!(
+        changed > 0 && changed < x.len(),
+        "the skin changed {changed} of {} rows",
+        x.len()
+    );
+    mem.carry_over(&mut g, &nb, &new);
+    let swept =
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &x, &active, &new);
+    assert_eq!(swept, changed);
+    let exact = compute(&b, &x, &active, &new);
+    assert_eq!(g.gamma, exact.gamma);
+    assert_eq!(g.moment, exact.moment);
+    assert_eq!(g.volume, before.volume);
+}

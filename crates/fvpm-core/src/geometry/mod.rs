@@ -88,8 +88,9 @@ pub struct Geometry {
     /// For entry e (row p, neighbour q): Σ over p's faces f of (Γ_qp,f)_a (c_f − x_q^a) (m³),
     /// q's share of 3V_q from the faces of p.
     pub moment: Vec<f64>,
-    /// Own-face terms of 3V_i (m³), kept for the volume gather.
-    own: Vec<f64>,
+    /// Own-face terms of 3V_i (m³), kept for the volume gather (and, with the lagged
+    /// sweep, for the rows that are not swept again).
+    pub own: Vec<f64>,
 }
 
 impl Geometry {
@@ -182,6 +183,135 @@ pub fn compute_into(
     active: &[bool],
     nb: &Neighbours,
 ) {
+    compute_rows(g, None, boxes, x, active, nb);
+}
+
+/// What the lagged sweep (G2, `docs/theory.md` §2.6) remembers of each row's last sweep.
+///
+/// A row's sweep depends only on the boxes of the row (the particle and every box that
+/// can cover one of its faces), and only on their positions *relative to the particle's
+/// box*: Γ, the moments, the own-face term, B and the exposed area are invariant under a
+/// common translation. So a row whose boxes have kept their relative placement to within
+/// `tol · h_p` since its last sweep keeps that sweep's numbers, which then differ from an
+/// exact sweep of the current boxes by O(tol) (relative), never more: the comparison is
+/// with the boxes at the row's own last sweep, so the lag does not accumulate.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SweepMemory {
+    /// Per CSR entry e of row p naming q, at p's last sweep: lo_q − lo_p and hi_q − hi_p
+    /// per axis (m).
+    pub rel: Vec<[f64; 6]>,
+    /// Per row, at its last sweep: hi_p − lo_p per axis (m).
+    pub width: Vec<[f64; 3]>,
+    /// Per row: its stored numbers come from a sweep of the current row layout (false:
+    /// sweep it at the next update whatever the tolerance).
+    pub valid: Vec<bool>,
+}
+
+impl SweepMemory {
+    /// Forget every row: the next update sweeps them all.
+    pub fn invalidate(&mut self) {
+        self.valid.iter_mut().for_each(|v| *v = false);
+    }
+
+    /// Carry the rows whose entries are unchanged across a neighbour rebuild from `old`
+    /// to `new` (same neighbour indices in the same order), with their Γ and moments in
+    /// `g`; every other row is marked for a sweep. The per-row numbers (own-face term, B,
+    /// exposed area) stay where they are, row p being particle p in both lists.
+    pub fn carry_over(&mut self, g: &mut Geometry, old: &Neighbours, new: &Neighbours) {
+        let (n_old, n) = (old.len(), new.len());
+        let m = new.index.len();
+        let mut gamma = vec![[0.0; 3]; m];
+        let mut moment = vec![0.0; m];
+        let mut rel = vec![[0.0; 6]; m];
+        let mut valid = vec![false; n];
+        let sized = self.rel.len() == old.index.len()
+            && self.valid.len() == n_old
+            && g.gamma.len() == old.index.len();
+        if sized {
+            for (p, keep) in valid.iter_mut().enumerate().take(n_old) {
+                let (ro, rn) = (old.row(p), new.row(p));
+                if !self.valid[p] || old.index[ro.clone()] != new.index[rn.clone()] {
+                    continue;
+                }
+                *keep = true;
+                gamma[rn.clone()].copy_from_slice(&g.gamma[ro.clone()]);
+                moment[rn.clone()].copy_from_slice(&g.moment[ro.clone()]);
+                rel[rn].copy_from_slice(&self.rel[ro]);
+            }
+        }
+        g.gamma = gamma;
+        g.moment = moment;
+        self.rel = rel;
+        self.valid = valid;
+        self.width.resize(n, [0.0; 3]);
+    }
+}
+
+/// [`compute_into`] that sweeps only the rows whose boxes have moved relative to each
+/// other by more than `tol` times the row's half-width since their last sweep (G2); the
+/// other rows keep their stored Γ, moments, own-face terms, B and exposed areas. The
+/// volumes are gathered from all rows as always. `tol = 0` sweeps every row that moved
+/// at all. Returns the number of rows swept.
+pub fn compute_lagged_into(
+    g: &mut Geometry,
+    mem: &mut SweepMemory,
+    tol: f64,
+    boxes: &Boxes,
+    x: &[[f64; 3]],
+    active: &[bool],
+    nb: &Neighbours,
+) -> usize {
+    compute_rows(g, Some((mem, tol)), boxes, x, active, nb)
+}
+
+/// The relative placement of row p's boxes now, compared with its last sweep: `true` if
+/// every offset moved by at most `lim`.
+fn row_unmoved(
+    p: usize,
+    boxes: &Boxes,
+    nb: &Neighbours,
+    rel: &[[f64; 6]],
+    width: &[f64; 3],
+    lim: f64,
+) -> bool {
+    let (lo, hi) = (&boxes.lo[p], &boxes.hi[p]);
+    if (0..3).any(|a| ((hi[a] - lo[a]) - width[a]).abs() > lim) {
+        return false;
+    }
+    let base = nb.offsets[p];
+    nb.row(p).all(|e| {
+        let q = nb.index[e] as usize;
+        let r = &rel[e - base];
+        (0..3).all(|a| {
+            ((boxes.lo[q][a] - lo[a]) - r[a]).abs() <= lim
+                && ((boxes.hi[q][a] - hi[a]) - r[3 + a]).abs() <= lim
+        })
+    })
+}
+
+/// Row p's offsets now, as [`SweepMemory::rel`] stores them.
+fn row_offsets(p: usize, boxes: &Boxes, nb: &Neighbours, rel: &mut [[f64; 6]]) {
+    let (lo, hi) = (&boxes.lo[p], &boxes.hi[p]);
+    for (e, r) in nb.row(p).zip(rel.iter_mut()) {
+        let q = nb.index[e] as usize;
+        *r = std::array::from_fn(|k| {
+            if k < 3 {
+                boxes.lo[q][k] - lo[k]
+            } else {
+                boxes.hi[q][k - 3] - hi[k - 3]
+            }
+        });
+    }
+}
+
+fn compute_rows(
+    g: &mut Geometry,
+    mut lag: Option<(&mut SweepMemory, f64)>,
+    boxes: &Boxes,
+    x: &[[f64; 3]],
+    active: &[bool],
+    nb: &Neighbours,
+) -> usize {
     let n = boxes.len();
     assert_eq!(
         nb.len(),
@@ -199,6 +329,26 @@ pub fn compute_into(
     g.gamma.resize(m, [0.0; 3]);
     g.moment.resize(m, 0.0);
 
+    // the lag's memory must describe this very list; if it does not, sweep everything
+    let mut empty_rel: Vec<[f64; 6]> = Vec::new();
+    let mut empty_width: Vec<[f64; 3]> = Vec::new();
+    let mut empty_valid: Vec<bool> = Vec::new();
+    let (rel_all, width_all, valid_all, lim_per_h) = match lag.as_mut() {
+        Some((mem, tol)) => {
+            if mem.rel.len() != m || mem.valid.len() != n || mem.width.len() != n {
+                mem.rel.clear();
+                mem.rel.resize(m, [0.0; 6]);
+                mem.width.clear();
+                mem.width.resize(n, [0.0; 3]);
+                mem.valid.clear();
+                mem.valid.resize(n, false);
+            }
+            (&mut mem.rel, &mut mem.width, &mut mem.valid, Some(*tol))
+        }
+        None => (&mut empty_rel, &mut empty_width, &mut empty_valid, None),
+    };
+    let swept = std::sync::atomic::AtomicUsize::new(0);
+
     // Phase 1: the face sweeps of each particle write its own data and its own CSR row.
     {
         let mut tasks = Vec::with_capacity(n.div_ceil(BLOCK));
@@ -207,6 +357,10 @@ pub fn compute_into(
         let mut own: &mut [f64] = &mut g.own;
         let mut bnd: &mut [[f64; 3]] = &mut g.boundary;
         let mut exp: &mut [f64] = &mut g.exposed_area;
+        let mut rel: &mut [[f64; 6]] = rel_all;
+        let mut width: &mut [[f64; 3]] = width_all;
+        let mut valid: &mut [bool] = valid_all;
+        let lagged = lim_per_h.is_some();
         let mut p0 = 0;
         while p0 < n {
             let p1 = (p0 + BLOCK).min(n);
@@ -216,21 +370,44 @@ pub fn compute_into(
             let (ow, or) = std::mem::take(&mut own).split_at_mut(p1 - p0);
             let (bo, br) = std::mem::take(&mut bnd).split_at_mut(p1 - p0);
             let (ex, er) = std::mem::take(&mut exp).split_at_mut(p1 - p0);
+            let (re, rr) = std::mem::take(&mut rel).split_at_mut(if lagged { len } else { 0 });
+            let (wi, wr) =
+                std::mem::take(&mut width).split_at_mut(if lagged { p1 - p0 } else { 0 });
+            let (va, vr) =
+                std::mem::take(&mut valid).split_at_mut(if lagged { p1 - p0 } else { 0 });
             gamma = gr;
             moment = mr;
             own = or;
             bnd = br;
             exp = er;
-            tasks.push((p0, p1, ga, mo, ow, bo, ex));
+            rel = rr;
+            width = wr;
+            valid = vr;
+            tasks.push((p0, p1, ga, mo, ow, bo, ex, re, wi, va));
             p0 = p1;
         }
         tasks.into_par_iter().for_each_init(
             FaceScratch::default,
-            |scratch, (p0, p1, ga, mo, ow, bo, ex)| {
+            |scratch, (p0, p1, ga, mo, ow, bo, ex, re, wi, va)| {
                 let base = nb.offsets[p0];
+                let mut count = 0;
                 for p in p0..p1 {
                     let r = nb.row(p);
                     let rows = r.start - base..r.end - base;
+                    if let Some(tol) = lim_per_h {
+                        let k = p - p0;
+                        let (lo, hi) = (&boxes.lo[p], &boxes.hi[p]);
+                        let half =
+                            0.5 * (0..3).map(|a| hi[a] - lo[a]).fold(f64::INFINITY, f64::min);
+                        if va[k] && row_unmoved(p, boxes, nb, &re[rows.clone()], &wi[k], tol * half)
+                        {
+                            continue;
+                        }
+                        row_offsets(p, boxes, nb, &mut re[rows.clone()]);
+                        wi[k] = std::array::from_fn(|a| hi[a] - lo[a]);
+                        va[k] = true;
+                    }
+                    count += 1;
                     let out = ParticleOut {
                         gamma: &mut ga[rows.clone()],
                         moment: &mut mo[rows],
@@ -240,6 +417,7 @@ pub fn compute_into(
                     bo[p - p0] = b;
                     ex[p - p0] = a;
                 }
+                swept.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
             },
         );
     }
@@ -258,6 +436,7 @@ pub fn compute_into(
         }
         *v = s / 3.0;
     });
+    swept.into_inner()
 }
 
 /// A box that covers part of the face being swept.

@@ -1,5 +1,5 @@
 //! Checkpoints: everything a run of any case needs to continue bit for bit, in one HDF5
-//! file (format `fvpm checkpoint`, version 6; every float is stored as f64, so nothing is
+//! file (format `fvpm checkpoint`, version 7; every float is stored as f64, so nothing is
 //! rounded). Written atomically (temporary file, then rename): a kill at any moment leaves
 //! the previous checkpoint whole.
 //!
@@ -12,7 +12,9 @@
 //!   −1 free, −2 fixed, g ≥ 0 prescribed by group g, `active` u8, `id` u64), the carried
 //!   solver arrays (`accel`, `contact_force`, `velocity_gradient` and `correction` (N, 9)),
 //!   the neighbour list (`nb_offsets` u64, `nb_index`, `nb_rev` u32), the cached geometry
-//!   (`volume`, `boundary`, `exposed_area`, `gamma`, `moment`, `beta`, `ell`), `x_build`,
+//!   (`volume`, `boundary`, `exposed_area`, `gamma`, `moment`, `beta`, `ell`, and since
+//!   version 7 `own` and the lagged sweep's `sweep_rel` (M or 0, 6), `sweep_width` (K or 0,
+//!   3), `sweep_valid` u8 (K or 0), attribute `rows_swept`), `x_build`,
 //!   `had_neighbours`, the symmetry-plane state (`ghost_src`, `ghost_plane`, `h_build`,
 //!   `h_build_axes` (K, 3) with per-axis boxes, `h0`, `deformation` (N or 0, 9), `cell_extent0` (N or 0, 3, since version 6), the held on-plane set
 //!   `on_plane_particle` u32 and `on_plane_plane` u8), `tool_forces`, `energies` (8: kinetic, elastic, plastic_work,
@@ -48,7 +50,7 @@ use crate::physics::solver::state::SolverState;
 use crate::physics::solver::{Energies, Kind, Particles, Removed, SolverError, VelocityBc};
 
 const FORMAT: &str = "fvpm checkpoint";
-const VERSION: u32 = 6;
+const VERSION: u32 = 7;
 
 /// A checkpoint that cannot be read or does not fit its own case.
 #[derive(Debug, Error)]
@@ -186,6 +188,18 @@ pub fn write(path: &Path, run: &Run, outputs: &Outputs, wall: f64) -> std::io::R
         h5::put(&g, "moment", s.moment, &[m], Some("m^3"))?;
         h5::put3(&g, "beta", s.beta, "m^2")?;
         h5::put(&g, "ell", s.ell, &[n], Some("m"))?;
+        h5::put(&g, "own", s.own, &[n + ng], Some("m^3"))?;
+        h5::put(
+            &g,
+            "sweep_rel",
+            s.sweep_rel.as_flattened(),
+            &[s.sweep_rel.len(), 6],
+            Some("m"),
+        )?;
+        h5::put3(&g, "sweep_width", s.sweep_width, "m")?;
+        let valid: Vec<u8> = s.sweep_valid.iter().map(|&a| u8::from(a)).collect();
+        h5::put(&g, "sweep_valid", &valid, &[valid.len()], None)?;
+        h5::attr(&g, "rows_swept", s.rows_swept)?;
         h5::put3(&g, "x_build", s.x_build, "m")?;
         let had: Vec<u8> = s.had_neighbours.iter().map(|&a| u8::from(a)).collect();
         h5::put(&g, "had_neighbours", &had, &[n], None)?;
@@ -397,6 +411,28 @@ pub fn read(path: &Path) -> Result<Resumed, CheckpointError> {
         moment: h5::get::<f64>(&g, "moment", &[m]).map_err(ctx)?,
         beta: h5::get3(&g, "beta", m).map_err(ctx)?,
         ell: get("ell")?,
+        own: h5::get::<f64>(&g, "own", &[ext]).map_err(ctx)?,
+        sweep_rel: {
+            let k = h5::rows(&g, "sweep_rel").map_err(ctx)?;
+            h5::get::<f64>(&g, "sweep_rel", &[k, 6])
+                .map_err(ctx)?
+                .chunks_exact(6)
+                .map(|r| std::array::from_fn(|a| r[a]))
+                .collect()
+        },
+        sweep_width: {
+            let k = h5::rows(&g, "sweep_width").map_err(ctx)?;
+            h5::get3(&g, "sweep_width", k).map_err(ctx)?
+        },
+        sweep_valid: {
+            let k = h5::rows(&g, "sweep_valid").map_err(ctx)?;
+            h5::get::<u8>(&g, "sweep_valid", &[k])
+                .map_err(ctx)?
+                .into_iter()
+                .map(|a| a != 0)
+                .collect()
+        },
+        rows_swept: h5::read_attr(&g, "rows_swept").map_err(ctx)?,
         x_build: h5::get3(&g, "x_build", ext).map_err(ctx)?,
         had_neighbours: h5::get::<u8>(&g, "had_neighbours", &[n])
             .map_err(ctx)?

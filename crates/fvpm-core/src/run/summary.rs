@@ -250,6 +250,9 @@ pub struct Summary {
     /// Highest temperature of a present particle at the end (K): T_room without heating.
     pub max_temperature_K: f64,
     pub neighbour_builds: u64,
+    /// Particle rows swept by the geometry over the run (with `geometry_tolerance` > 0 the
+    /// unmoved rows are not, G2).
+    pub face_sweeps: u64,
     pub tool_loads: Vec<ToolLoadSummary>,
     /// The free tools (`[tool.free]`); absent without any.
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -417,6 +420,7 @@ pub fn summary(
             .map(|(&t, _)| t)
             .fold(f64::NAN, f64::max),
         neighbour_builds: sim.neighbour_builds,
+        face_sweeps: sim.rows_swept,
         tool_loads: run
             .probes
             .tool_loads

@@ -7,8 +7,53 @@ use super::math::{det_sum, dot, invert3, mat_vec};
 use super::planes::NO_PLANE;
 use super::tool_contact::cell_half_extents;
 use super::{ContactSurface, Kind, Simulation};
+use crate::geometry::neighbours::Neighbours;
 use crate::physics::material::{self, hughes_winget_update, strain_rate_and_spin, Mat3};
 use crate::physics::solver::profile::Phase;
+
+/// S1 + S5 of one pair (i, j) as row i sums it: the flux t + d, its dissipative part d
+/// and the balanced-contact part (C2), all exactly odd under i ↔ j.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct PairFlux {
+    f: [f64; 3],
+    fd: [f64; 3],
+    fc: [f64; 3],
+}
+
+impl PairFlux {
+    #[inline]
+    fn negated(self) -> PairFlux {
+        PairFlux {
+            f: self.f.map(|v| -v),
+            fd: self.fd.map(|v| -v),
+            fc: self.fc.map(|v| -v),
+        }
+    }
+}
+
+/// Rows per parallel task of the pair pass; fixed so that the split never depends on
+/// the thread count.
+const ROW_BLOCK: usize = 64;
+
+/// Split per-entry data into blocks of `ROW_BLOCK` rows of the first `n` rows:
+/// (first row, end row, the blocks' entries).
+fn row_blocks<'a, T>(
+    nb: &Neighbours,
+    n: usize,
+    data: &'a mut [T],
+) -> Vec<(usize, usize, &'a mut [T])> {
+    let mut out = Vec::with_capacity(n.div_ceil(ROW_BLOCK));
+    let mut rest = &mut data[nb.offsets[0]..];
+    let mut p0 = 0;
+    while p0 < n {
+        let p1 = (p0 + ROW_BLOCK).min(n);
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(nb.offsets[p1] - nb.offsets[p0]);
+        out.push((p0, p1, head));
+        rest = tail;
+        p0 = p1;
+    }
+    out
+}
 
 /// Below this reciprocal condition number of M_i the gradient falls back to G_i/V_i.
 const MIN_RCOND: f64 = 1e-3;
@@ -205,114 +250,173 @@ impl Simulation {
         let tau_c = tau_c.as_deref();
         let zero_mat = [[0.0; 3]; 3];
         let is_zero = |m: &Mat3| m.iter().flatten().all(|&v| v == 0.0);
-        // per particle: (internal+diss+balanced-contact force, dissipative force, power of
-        // moving planes, balanced-contact force)
+        // S1 + S5 per pair, computed once (pass A) by the row of the lower index: every term
+        // is exactly odd under the swap i ↔ j (β_ji = −β_ij, τ̄ and the impedances are
+        // symmetric sums, the jumps and the reconstruction change sign), so the row of the
+        // higher index reads the negated value (pass B) and gets bit for bit the sum it
+        // would have computed itself, in its own row order. Images (index ≥ n) have no
+        // rows of their own here: their pairs are always computed by the real particle.
+        let pair = |i: usize, e: usize, ti: &Mat3, tci: &Mat3| -> Option<PairFlux> {
+            let j = nb.index[e] as usize;
+            if !ae[j] {
+                return None;
+            }
+            let sj = gh.source(j, n);
+            let b = beta[e];
+            let bn = dot(b, b).sqrt();
+            if bn == 0.0 {
+                return None;
+            }
+            let ci = &consts[p.material[i] as usize];
+            let tj = &tau[j];
+            let tbar: Mat3 =
+                std::array::from_fn(|a| std::array::from_fn(|c| 0.5 * (ti[a][c] + tj[a][c])));
+            let t = mat_vec(&tbar, b);
+            let mut fc = [0.0; 3];
+            if let Some(tc) = tau_c {
+                let tcj = &tc[j];
+                if !(is_zero(tci) && is_zero(tcj)) {
+                    let cbar: Mat3 = std::array::from_fn(|a| {
+                        std::array::from_fn(|c| 0.5 * (tci[a][c] + tcj[a][c]))
+                    });
+                    fc = mat_vec(&cbar, b);
+                }
+            }
+            // velocity jump at the interface (S5)
+            let mut dv = [
+                ve[j][0] - p.v[i][0],
+                ve[j][1] - p.v[i][1],
+                ve[j][2] - p.v[i][2],
+            ];
+            if opts.muscl {
+                let dx = [
+                    xe[j][0] - p.x[i][0],
+                    xe[j][1] - p.x[i][1],
+                    xe[j][2] - p.x[i][2],
+                ];
+                let ri = mat_vec(&l[i], dx);
+                let rj = mat_vec(&gh.reflect(j, n, &l[sj]), dx);
+                let rec = [
+                    dv[0] - 0.5 * (ri[0] + rj[0]),
+                    dv[1] - 0.5 * (ri[1] + rj[1]),
+                    dv[2] - 0.5 * (ri[2] + rj[2]),
+                ];
+                // limiter: the reconstructed jump keeps the sense of the raw jump and
+                // is no larger, so the dissipation never adds energy
+                // and only the part of the residual jump beyond κ times the jump the
+                // gradients explain is dissipated, so smooth fields are left alone
+                let d2 = dot(dv, dv);
+                let rd = dot(rec, dv);
+                let pred = [
+                    0.5 * (ri[0] + rj[0]),
+                    0.5 * (ri[1] + rj[1]),
+                    0.5 * (ri[2] + rj[2]),
+                ];
+                let phi = if d2 > 0.0 && rd > 0.0 {
+                    let excess =
+                        dot(rec, rec).sqrt() - opts.smooth_threshold * dot(pred, pred).sqrt();
+                    (excess / d2.sqrt()).clamp(0.0, (rd / d2).min(1.0))
+                } else {
+                    0.0
+                };
+                dv = [phi * dv[0], phi * dv[1], phi * dv[2]];
+            }
+            let cj = &consts[p.material[sj] as usize];
+            let rbar = 0.5 * (p.rho[i] + p.rho[sj]);
+            let zp = opts.alpha_p * rbar * 0.5 * (ci.cp + cj.cp);
+            let zs = opts.alpha_s * rbar * 0.5 * (ci.cs + cj.cs);
+            let nh = [b[0] / bn, b[1] / bn, b[2] / bn];
+            let dvn = dot(dv, nh);
+            let mut f = [0.0; 3];
+            let mut fd = [0.0; 3];
+            for a in 0..3 {
+                let d = 0.5 * bn * (zp * dvn * nh[a] + zs * (dv[a] - dvn * nh[a]));
+                f[a] = t[a] + d;
+                fd[a] = d;
+            }
+            Some(PairFlux { f, fd, fc })
+        };
+        // pass A: the pairs (i, j > i) of every real row, and the moving planes' power
+        let mut flux = std::mem::take(&mut self.pair_flux);
+        flux.resize(nb.index.len(), PairFlux::default());
+        let mut plane_pw = vec![0.0; n];
+        {
+            let blocks = row_blocks(nb, n, &mut flux);
+            blocks
+                .into_par_iter()
+                .zip(plane_pw.par_chunks_mut(ROW_BLOCK))
+                .for_each(|((p0, p1, fl), pw)| {
+                    let base = nb.offsets[p0];
+                    for i in p0..p1 {
+                        if !p.active[i] {
+                            for v in &mut fl[nb.row(i).start - base..nb.row(i).end - base] {
+                                *v = PairFlux::default();
+                            }
+                            continue;
+                        }
+                        let ti = &tau[i];
+                        let tci = tau_c.map_or(&zero_mat, |t| &t[i]);
+                        let mut plane_power = 0.0;
+                        for e in nb.row(i) {
+                            let j = nb.index[e] as usize;
+                            if j <= i {
+                                continue;
+                            }
+                            let Some(pf) = pair(i, e, ti, tci) else {
+                                fl[e - base] = PairFlux::default();
+                                continue;
+                            };
+                            fl[e - base] = pf;
+                            // work of a moving plane (S6): with v_g = R v_k + 2U_g for the
+                            // image g of k, the stress power of the real half is
+                            // −Σ_i V_i σ_i:L_i + Σ_{i,g} (τ_i β_ig)·U_g, U_g = Σ over the
+                            // reflected axes of the planes' velocities
+                            if j >= n {
+                                let tib = mat_vec(ti, beta[e]);
+                                for (a, &k) in gh.plane[j - n].iter().enumerate() {
+                                    if k != NO_PLANE {
+                                        plane_power += tib[a] * planes[k as usize].velocity;
+                                    }
+                                }
+                            }
+                        }
+                        pw[i - p0] = plane_power;
+                    }
+                });
+        }
+        // pass B: each real row sums its pairs in row order (per particle: internal +
+        // dissipative + balanced-contact force, dissipative force, power of moving planes,
+        // balanced-contact force)
         type PerParticle = ([f64; 3], [f64; 3], f64, [f64; 3]);
         let mut fint: Vec<PerParticle> = vec![([0.0; 3], [0.0; 3], 0.0, [0.0; 3]); n];
+        let fl = &flux;
         fint.par_iter_mut().enumerate().for_each(|(i, out)| {
             if !p.active[i] {
                 return;
             }
-            let ti = &tau[i];
-            let tci = tau_c.map_or(&zero_mat, |t| &t[i]);
-            let ci = &consts[p.material[i] as usize];
             let mut f = [0.0; 3];
             let mut fd = [0.0; 3];
             let mut fc = [0.0; 3];
-            let mut plane_power = 0.0;
             for e in nb.row(i) {
                 let j = nb.index[e] as usize;
-                if !ae[j] {
+                if j == i {
                     continue;
                 }
-                let sj = gh.source(j, n);
-                let b = beta[e];
-                let bn = dot(b, b).sqrt();
-                if bn == 0.0 {
-                    continue;
-                }
-                let tj = &tau[j];
-                let tbar: Mat3 =
-                    std::array::from_fn(|a| std::array::from_fn(|c| 0.5 * (ti[a][c] + tj[a][c])));
-                let t = mat_vec(&tbar, b);
-                if let Some(tc) = tau_c {
-                    let tcj = &tc[j];
-                    if !(is_zero(tci) && is_zero(tcj)) {
-                        let cbar: Mat3 = std::array::from_fn(|a| {
-                            std::array::from_fn(|c| 0.5 * (tci[a][c] + tcj[a][c]))
-                        });
-                        let tcb = mat_vec(&cbar, b);
-                        for a in 0..3 {
-                            fc[a] += tcb[a];
-                        }
-                    }
-                }
-                // velocity jump at the interface (S5)
-                let mut dv = [
-                    ve[j][0] - p.v[i][0],
-                    ve[j][1] - p.v[i][1],
-                    ve[j][2] - p.v[i][2],
-                ];
-                if opts.muscl {
-                    let dx = [
-                        xe[j][0] - p.x[i][0],
-                        xe[j][1] - p.x[i][1],
-                        xe[j][2] - p.x[i][2],
-                    ];
-                    let ri = mat_vec(&l[i], dx);
-                    let rj = mat_vec(&gh.reflect(j, n, &l[sj]), dx);
-                    let rec = [
-                        dv[0] - 0.5 * (ri[0] + rj[0]),
-                        dv[1] - 0.5 * (ri[1] + rj[1]),
-                        dv[2] - 0.5 * (ri[2] + rj[2]),
-                    ];
-                    // limiter: the reconstructed jump keeps the sense of the raw jump and
-                    // is no larger, so the dissipation never adds energy
-                    // and only the part of the residual jump beyond κ times the jump the
-                    // gradients explain is dissipated, so smooth fields are left alone
-                    let d2 = dot(dv, dv);
-                    let rd = dot(rec, dv);
-                    let pred = [
-                        0.5 * (ri[0] + rj[0]),
-                        0.5 * (ri[1] + rj[1]),
-                        0.5 * (ri[2] + rj[2]),
-                    ];
-                    let phi = if d2 > 0.0 && rd > 0.0 {
-                        let excess =
-                            dot(rec, rec).sqrt() - opts.smooth_threshold * dot(pred, pred).sqrt();
-                        (excess / d2.sqrt()).clamp(0.0, (rd / d2).min(1.0))
-                    } else {
-                        0.0
-                    };
-                    dv = [phi * dv[0], phi * dv[1], phi * dv[2]];
-                }
-                let cj = &consts[p.material[sj] as usize];
-                let rbar = 0.5 * (p.rho[i] + p.rho[sj]);
-                let zp = opts.alpha_p * rbar * 0.5 * (ci.cp + cj.cp);
-                let zs = opts.alpha_s * rbar * 0.5 * (ci.cs + cj.cs);
-                let nh = [b[0] / bn, b[1] / bn, b[2] / bn];
-                let dvn = dot(dv, nh);
+                let pf = if j > i {
+                    fl[e]
+                } else {
+                    fl[nb.rev[e] as usize].negated()
+                };
                 for a in 0..3 {
-                    let d = 0.5 * bn * (zp * dvn * nh[a] + zs * (dv[a] - dvn * nh[a]));
-                    f[a] += t[a] + d;
-                    fd[a] += d;
-                }
-                // work of a moving plane (S6): with v_g = R v_k + 2U_g for the image g of
-                // k, the stress power of the real half is −Σ_i V_i σ_i:L_i + Σ_{i,g} (τ_i β_ig)·U_g,
-                // U_g = Σ over the reflected axes of the planes' velocities
-                if j >= n {
-                    let tib = mat_vec(ti, b);
-                    for (a, &k) in gh.plane[j - n].iter().enumerate() {
-                        if k != NO_PLANE {
-                            plane_power += tib[a] * planes[k as usize].velocity;
-                        }
-                    }
+                    f[a] += pf.f[a];
+                    fd[a] += pf.fd[a];
+                    fc[a] += pf.fc[a];
                 }
             }
             for a in 0..3 {
                 f[a] += fc[a];
             }
-            *out = (f, fd, plane_power, fc);
+            *out = (f, fd, plane_pw[i], fc);
         });
         let cf = &self.contact_force;
         let diss = det_sum(n, |i| dot(fint[i].1, p.v[i]));
@@ -348,6 +452,7 @@ impl Simulation {
                 0.0
             }
         });
+        self.pair_flux = flux;
         (total, diss, presc + plane_power, contact_power)
     }
 

@@ -65,6 +65,9 @@ impl Simulation {
             self.profile.switch(Phase::Neighbours);
             self.refresh_boxes();
             let g = &self.ghosts;
+            // the old list is kept for the lagged sweep's carry-over (G2); its buffers
+            // take the new list
+            std::mem::swap(&mut self.nb, &mut self.nb_old);
             let built = neighbours::NeighbourSearch::new().build_into(
                 &self.boxes.lo,
                 &self.boxes.hi,
@@ -87,13 +90,35 @@ impl Simulation {
             self.h_build3.clone_from(&g.h3);
             self.neighbour_builds += 1;
             self.profile.switch(Phase::Geometry);
+            if self.options.geometry_tolerance > 0.0 {
+                if force_rebuild {
+                    // deletions, captures and restarts change which boxes are active
+                    self.sweep_memory.invalidate();
+                }
+                self.sweep_memory
+                    .carry_over(&mut self.geo, &self.nb_old, &self.nb);
+            }
         } else {
             self.profile.switch(Phase::Geometry);
             self.refresh_boxes();
         }
         let p = &self.particles;
         let g = &self.ghosts;
-        geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
+        let tol = self.options.geometry_tolerance;
+        self.rows_swept += if tol > 0.0 {
+            geometry::compute_lagged_into(
+                &mut self.geo,
+                &mut self.sweep_memory,
+                tol,
+                &self.boxes,
+                &g.x,
+                &g.active,
+                &self.nb,
+            )
+        } else {
+            geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
+            g.x.len()
+        } as u64;
         let (nb, geo) = (&self.nb, &self.geo);
         self.beta.resize(nb.index.len(), [0.0; 3]);
         self.beta

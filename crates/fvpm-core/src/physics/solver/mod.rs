@@ -53,7 +53,7 @@ use rayon::prelude::*;
 
 use crate::geometry::cloud::Boxes;
 use crate::geometry::neighbours::Neighbours;
-use crate::geometry::Geometry;
+use crate::geometry::{Geometry, SweepMemory};
 use crate::physics::contact::{self, Tool};
 use crate::physics::material::{Mat3, Material};
 use crate::physics::solver::profile::{Phase, StepProfile};
@@ -143,6 +143,15 @@ pub struct Simulation {
     boxes: Boxes,
     nb: Neighbours,
     geo: Geometry,
+    /// G2: what the lagged sweep remembers of each row's last sweep (empty when
+    /// `geometry_tolerance` is 0).
+    sweep_memory: SweepMemory,
+    /// The neighbour list before the last rebuild (its buffers are reused by the next).
+    nb_old: Neighbours,
+    /// Per CSR entry, the pair force of the last step (scratch, reused between steps).
+    pair_flux: Vec<forces::PairFlux>,
+    /// Rows swept by the face sweeps, over all geometry updates (for reports).
+    pub rows_swept: u64,
     /// β_pq per CSR entry, formed once per geometry update (exactly antisymmetric).
     beta: Vec<[f64; 3]>,
     /// Finite-volume length ℓ_i = 2V_i/(Σ_j|β_ij| + |B_i|) per particle, per geometry update.
@@ -346,6 +355,10 @@ impl Simulation {
             boxes: Boxes::default(),
             nb: Neighbours::default(),
             geo: Geometry::default(),
+            sweep_memory: SweepMemory::default(),
+            nb_old: Neighbours::default(),
+            rows_swept: 0,
+            pair_flux: Vec::new(),
             beta: Vec::new(),
             ell: Vec::new(),
             x_build: Vec::new(),

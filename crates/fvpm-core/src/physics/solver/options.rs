@@ -49,6 +49,12 @@ pub struct SolverOptions {
     /// momentum stays conserved; the cost is an O(strain increment) error in the areas
     /// (`docs/validation.md` measures it). Deletions always trigger a recompute.
     pub geometry_interval: u32,
+    /// G2, the lagged sweep (`docs/theory.md` §2.6): at a geometry update, sweep again only
+    /// the particles whose boxes and neighbours' boxes have moved relative to each other by
+    /// more than this fraction of the particle's half-width since its last sweep; the
+    /// others keep that sweep's Γ, B and volume moments (an O(tolerance) relative error,
+    /// which does not accumulate). 0: every particle is swept at every update.
+    pub geometry_tolerance: f64,
     /// Let each box half-width follow the material stretch: h_i = h_i⁰·λ_max(F_i), with F_i
     /// the particle's deformation gradient since the start (Ḟ = L F, midpoint rule) and
     /// λ_max its largest principal stretch (H1 in `docs/theory.md` §2). Fixed-size boxes stop
@@ -121,12 +127,13 @@ impl Default for SolverOptions {
             smooth_threshold: 1.0,
             corrected_gradient: true,
             max_correction: 4.0,
-            skin_fraction: 0.1,
+            skin_fraction: 0.3,
             max_speed_factor: 1.0,
             energy_error_limit: 0.25,
             gravity: [0.0; 3],
             damage_deletion: true,
             geometry_interval: 1,
+            geometry_tolerance: 1e-3,
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
             h_per_axis: false,
@@ -186,6 +193,13 @@ impl SolverOptions {
         }
         if !(self.h_tiebreak.is_finite() && (0.0..0.1).contains(&self.h_tiebreak)) {
             return bad("h_tiebreak", self.h_tiebreak, "must be in [0, 0.1)");
+        }
+        if !(self.geometry_tolerance.is_finite() && (0.0..0.1).contains(&self.geometry_tolerance)) {
+            return bad(
+                "geometry_tolerance",
+                self.geometry_tolerance,
+                "must be in [0, 0.1)",
+            );
         }
         if self.geometry_interval == 0 {
             return bad("geometry_interval", 0.0, "must be at least 1");

@@ -48,6 +48,15 @@ pub struct SolverState {
     /// β per CSR entry and ℓ per particle of the last geometry update.
     pub beta: Vec<[f64; 3]>,
     pub ell: Vec<f64>,
+    /// The own-face terms of 3V_i per row of the last sweep of each row.
+    pub own: Vec<f64>,
+    /// G2, the lagged sweep's memory (empty with `geometry_tolerance` = 0): per entry the
+    /// boxes' offsets at its row's last sweep, per row its box widths and whether it is
+    /// valid; and the rows swept so far.
+    pub sweep_rel: Vec<[f64; 6]>,
+    pub sweep_width: Vec<[f64; 3]>,
+    pub sweep_valid: Vec<bool>,
+    pub rows_swept: u64,
     /// Positions at the last neighbour-list rebuild.
     pub x_build: Vec<[f64; 3]>,
     pub had_neighbours: Vec<bool>,
@@ -97,6 +106,11 @@ pub struct StateRef<'a> {
     pub moment: &'a [f64],
     pub beta: &'a [[f64; 3]],
     pub ell: &'a [f64],
+    pub own: &'a [f64],
+    pub sweep_rel: &'a [[f64; 6]],
+    pub sweep_width: &'a [[f64; 3]],
+    pub sweep_valid: &'a [bool],
+    pub rows_swept: u64,
     pub x_build: &'a [[f64; 3]],
     pub had_neighbours: &'a [bool],
     pub neighbour_builds: u64,
@@ -136,6 +150,11 @@ impl StateRef<'_> {
             moment: self.moment.to_vec(),
             beta: self.beta.to_vec(),
             ell: self.ell.to_vec(),
+            own: self.own.to_vec(),
+            sweep_rel: self.sweep_rel.to_vec(),
+            sweep_width: self.sweep_width.to_vec(),
+            sweep_valid: self.sweep_valid.to_vec(),
+            rows_swept: self.rows_swept,
             x_build: self.x_build.to_vec(),
             had_neighbours: self.had_neighbours.to_vec(),
             neighbour_builds: self.neighbour_builds,
@@ -177,6 +196,11 @@ impl Simulation {
             moment: &self.geo.moment,
             beta: &self.beta,
             ell: &self.ell,
+            own: &self.geo.own,
+            sweep_rel: &self.sweep_memory.rel,
+            sweep_width: &self.sweep_memory.width,
+            sweep_valid: &self.sweep_memory.valid,
+            rows_swept: self.rows_swept,
             x_build: &self.x_build,
             had_neighbours: &self.had_neighbours,
             neighbour_builds: self.neighbour_builds,
@@ -243,6 +267,7 @@ impl Simulation {
             ("volumes", s.volume.len()),
             ("boundary vectors", s.boundary.len()),
             ("exposed areas", s.exposed_area.len()),
+            ("own-face terms", s.own.len()),
             ("build positions", s.x_build.len()),
             ("build half-widths", s.h_build.len()),
             ("neighbour rows", s.neighbours.len()),
@@ -290,6 +315,16 @@ impl Simulation {
             ));
         }
         let m = s.neighbours.index.len();
+        let lagged = self.options.geometry_tolerance > 0.0;
+        let (sm, sn) = if lagged { (m, ext) } else { (0, 0) };
+        if s.sweep_rel.len() != sm || s.sweep_width.len() != sn || s.sweep_valid.len() != sn {
+            return Err(SolverError::BadSetup(format!(
+                "state has {} sweep offsets, {} sweep widths and {} sweep flags, the setup {sm}, {sn} and {sn}",
+                s.sweep_rel.len(),
+                s.sweep_width.len(),
+                s.sweep_valid.len()
+            )));
+        }
         for (what, len) in [
             ("reverse entries", s.neighbours.rev.len()),
             ("Γ entries", s.gamma.len()),
@@ -367,6 +402,11 @@ impl Simulation {
         self.geo.exposed_area = s.exposed_area;
         self.geo.gamma = s.gamma;
         self.geo.moment = s.moment;
+        self.geo.own = s.own;
+        self.sweep_memory.rel = s.sweep_rel;
+        self.sweep_memory.width = s.sweep_width;
+        self.sweep_memory.valid = s.sweep_valid;
+        self.rows_swept = s.rows_swept;
         self.beta = s.beta;
         self.ell = s.ell;
         self.x_build = s.x_build;
