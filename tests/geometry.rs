@@ -576,7 +576,7 @@ fn lagged_start(
     let mut g = Geometry::default();
     let mut mem = fvpm_core::geometry::SweepMemory::default();
     let swept =
-        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, x, &active, &nb);
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &[], &b, x, &active, &nb);
     assert_eq!(swept, x.len(), "a first lagged sweep sweeps every row");
     assert_eq!(
         g,
@@ -601,8 +601,16 @@ fn the_lagged_sweep_keeps_rows_that_did_not_move_relative_to_each_other() {
         .collect();
     let b = Boxes::new(&moved, &h);
     let active = vec![true; x.len()];
-    let swept =
-        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    let swept = fvpm_core::geometry::compute_lagged_into(
+        &mut g,
+        &mut mem,
+        tol,
+        &[],
+        &b,
+        &moved,
+        &active,
+        &nb,
+    );
     assert_eq!(swept, 0);
     assert_eq!(g.gamma, before.gamma);
     let exact = compute(&b, &moved, &active, &nb);
@@ -627,8 +635,16 @@ fn the_lagged_sweep_sweeps_exactly_the_rows_a_moved_box_belongs_to() {
     moved[k][1] += 0.01 * h[k]; // ten times the tolerance
     let b = Boxes::new(&moved, &h);
     let active = vec![true; x.len()];
-    let swept =
-        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    let swept = fvpm_core::geometry::compute_lagged_into(
+        &mut g,
+        &mut mem,
+        tol,
+        &[],
+        &b,
+        &moved,
+        &active,
+        &nb,
+    );
     // row k and every row that names k
     let rows: Vec<usize> = (0..x.len())
         .filter(|&p| p == k || nb.row(p).any(|e| nb.index[e] as usize == k))
@@ -667,8 +683,16 @@ fn the_lagged_geometry_errs_by_the_order_of_its_tolerance() {
         .collect();
     let b = Boxes::new(&moved, &h);
     let active = vec![true; x.len()];
-    let swept =
-        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &moved, &active, &nb);
+    let swept = fvpm_core::geometry::compute_lagged_into(
+        &mut g,
+        &mut mem,
+        tol,
+        &[],
+        &b,
+        &moved,
+        &active,
+        &nb,
+    );
     assert_eq!(swept, 0);
     let exact = compute(&b, &moved, &active, &nb);
     let mut worst: f64 = 0.0;
@@ -707,7 +731,7 @@ fn the_lagged_sweep_carries_unchanged_rows_across_a_rebuild() {
     );
     mem.carry_over(&mut g, &nb, &new);
     let swept =
-        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &b, &x, &active, &new);
+        fvpm_core::geometry::compute_lagged_into(&mut g, &mut mem, tol, &[], &b, &x, &active, &new);
     assert_eq!(swept, changed);
     let exact = compute(&b, &x, &active, &new);
     assert_eq!(g.gamma, exact.gamma);

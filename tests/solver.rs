@@ -608,10 +608,13 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
         // the closure before M1 (partition masses and volumes), under which the first layer
         // reaches its image in this impact; with the masses of the cells and the force on
         // the material volume no particle comes within the capture distance in 40 µs, and
-        // the test needs a capture
+        // the test needs a capture. The exact sweep at every update (geometry_tolerance
+        // 0) too: the one captured particle is a threshold event, and with the lagged
+        // sweep (G2) the first layer stops just short of the capture distance in 40 µs
         options: fvpm_core::solver::SolverOptions {
             material_volume: false,
             cell_mass: false,
+            geometry_tolerance: 0.0,
             ..Default::default()
         },
         cell_volume: spec.cell_volume.clone(),

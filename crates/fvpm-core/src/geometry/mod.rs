@@ -248,20 +248,23 @@ impl SweepMemory {
 }
 
 /// [`compute_into`] that sweeps only the rows whose boxes have moved relative to each
-/// other by more than `tol` times the row's half-width since their last sweep (G2); the
-/// other rows keep their stored Γ, moments, own-face terms, B and exposed areas. The
-/// volumes are gathered from all rows as always. `tol = 0` sweeps every row that moved
-/// at all. Returns the number of rows swept.
+/// other by more than `tol` times the row's half-width since their last sweep, and the
+/// rows p with `always[p]` (G2; `always` may be empty); the other rows keep their stored
+/// Γ, moments, own-face terms, B and exposed areas. The volumes are gathered from all
+/// rows as always. `tol = 0` sweeps every row that moved at all. Returns the number of
+/// rows swept.
+#[allow(clippy::too_many_arguments)]
 pub fn compute_lagged_into(
     g: &mut Geometry,
     mem: &mut SweepMemory,
     tol: f64,
+    always: &[bool],
     boxes: &Boxes,
     x: &[[f64; 3]],
     active: &[bool],
     nb: &Neighbours,
 ) -> usize {
-    compute_rows(g, Some((mem, tol)), boxes, x, active, nb)
+    compute_rows(g, Some((mem, tol, always)), boxes, x, active, nb)
 }
 
 /// The relative placement of row p's boxes now, compared with its last sweep: `true` if
@@ -306,7 +309,7 @@ fn row_offsets(p: usize, boxes: &Boxes, nb: &Neighbours, rel: &mut [[f64; 6]]) {
 
 fn compute_rows(
     g: &mut Geometry,
-    mut lag: Option<(&mut SweepMemory, f64)>,
+    mut lag: Option<(&mut SweepMemory, f64, &[bool])>,
     boxes: &Boxes,
     x: &[[f64; 3]],
     active: &[bool],
@@ -333,8 +336,10 @@ fn compute_rows(
     let mut empty_rel: Vec<[f64; 6]> = Vec::new();
     let mut empty_width: Vec<[f64; 3]> = Vec::new();
     let mut empty_valid: Vec<bool> = Vec::new();
+    let mut always: &[bool] = &[];
     let (rel_all, width_all, valid_all, lim_per_h) = match lag.as_mut() {
-        Some((mem, tol)) => {
+        Some((mem, tol, alw)) => {
+            always = alw;
             if mem.rel.len() != m || mem.valid.len() != n || mem.width.len() != n {
                 mem.rel.clear();
                 mem.rel.resize(m, [0.0; 6]);
@@ -399,7 +404,10 @@ fn compute_rows(
                         let (lo, hi) = (&boxes.lo[p], &boxes.hi[p]);
                         let half =
                             0.5 * (0..3).map(|a| hi[a] - lo[a]).fold(f64::INFINITY, f64::min);
-                        if va[k] && row_unmoved(p, boxes, nb, &re[rows.clone()], &wi[k], tol * half)
+                        let forced = always.get(p).copied().unwrap_or(false);
+                        if va[k]
+                            && !forced
+                            && row_unmoved(p, boxes, nb, &re[rows.clone()], &wi[k], tol * half)
                         {
                             continue;
                         }

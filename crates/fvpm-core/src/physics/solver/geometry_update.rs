@@ -106,10 +106,20 @@ impl Simulation {
         let g = &self.ghosts;
         let tol = self.options.geometry_tolerance;
         self.rows_swept += if tol > 0.0 {
+            // the rows of particles that flowed plastically in the last step (and of their
+            // images) are swept whatever they moved: the lag is for elastic and resting
+            // material, where an O(tol) error in Γ is an O(tol) error in a small strain;
+            // where the material flows, the geometry steers the localisation (a neck)
+            let n = p.len();
+            let always: Vec<bool> = (0..g.x.len())
+                .into_par_iter()
+                .map(|j| p.eps_dot_p[g.source(j, n)] > 0.0)
+                .collect();
             geometry::compute_lagged_into(
                 &mut self.geo,
                 &mut self.sweep_memory,
                 tol,
+                &always,
                 &self.boxes,
                 &g.x,
                 &g.active,
