@@ -11,26 +11,6 @@ use crate::geometry::neighbours::Neighbours;
 use crate::physics::material::{self, hughes_winget_update, strain_rate_and_spin, Mat3};
 use crate::physics::solver::profile::Phase;
 
-/// S1 + S5 of one pair (i, j) as row i sums it: the flux t + d, its dissipative part d
-/// and the balanced-contact part (C2), all exactly odd under i ↔ j.
-#[derive(Debug, Clone, Copy, Default)]
-pub(super) struct PairFlux {
-    f: [f64; 3],
-    fd: [f64; 3],
-    fc: [f64; 3],
-}
-
-impl PairFlux {
-    #[inline]
-    fn negated(self) -> PairFlux {
-        PairFlux {
-            f: self.f.map(|v| -v),
-            fd: self.fd.map(|v| -v),
-            fc: self.fc.map(|v| -v),
-        }
-    }
-}
-
 /// Rows per parallel task of the pair pass; fixed so that the split never depends on
 /// the thread count.
 const ROW_BLOCK: usize = 64;
@@ -248,15 +228,18 @@ impl Simulation {
             None
         };
         let tau_c = tau_c.as_deref();
-        let zero_mat = [[0.0; 3]; 3];
         let is_zero = |m: &Mat3| m.iter().flatten().all(|&v| v == 0.0);
+        // which particles and images carry a balanced-contact τ^c (C2): few, near the tools
+        let has_tc: Vec<bool> =
+            tau_c.map_or_else(Vec::new, |tc| tc.par_iter().map(|m| !is_zero(m)).collect());
         // S1 + S5 per pair, computed once (pass A) by the row of the lower index: every term
         // is exactly odd under the swap i ↔ j (β_ji = −β_ij, τ̄ and the impedances are
         // symmetric sums, the jumps and the reconstruction change sign), so the row of the
         // higher index reads the negated value (pass B) and gets bit for bit the sum it
         // would have computed itself, in its own row order. Images (index ≥ n) have no
         // rows of their own here: their pairs are always computed by the real particle.
-        let pair = |i: usize, e: usize, ti: &Mat3, tci: &Mat3| -> Option<PairFlux> {
+        // Returns the pair force t + d and the dissipative part d.
+        let pair = |i: usize, e: usize, ti: &Mat3| -> Option<([f64; 3], [f64; 3])> {
             let j = nb.index[e] as usize;
             if !ae[j] {
                 return None;
@@ -272,16 +255,6 @@ impl Simulation {
             let tbar: Mat3 =
                 std::array::from_fn(|a| std::array::from_fn(|c| 0.5 * (ti[a][c] + tj[a][c])));
             let t = mat_vec(&tbar, b);
-            let mut fc = [0.0; 3];
-            if let Some(tc) = tau_c {
-                let tcj = &tc[j];
-                if !(is_zero(tci) && is_zero(tcj)) {
-                    let cbar: Mat3 = std::array::from_fn(|a| {
-                        std::array::from_fn(|c| 0.5 * (tci[a][c] + tcj[a][c]))
-                    });
-                    fc = mat_vec(&cbar, b);
-                }
-            }
             // velocity jump at the interface (S5)
             let mut dv = [
                 ve[j][0] - p.v[i][0],
@@ -334,44 +307,55 @@ impl Simulation {
                 f[a] = t[a] + d;
                 fd[a] = d;
             }
-            Some(PairFlux { f, fd, fc })
+            Some((f, fd))
         };
-        // pass A: the pairs (i, j > i) of every real row, and the moving planes' power
+        // pass A: the pairs (i, j > i) of every real row; per row, the power of the pairs'
+        // dissipative forces (d·(v_i − v_j) for a pair of particles, d·v_i for an image,
+        // whose velocity is not a particle's) and of the moving planes
         let mut flux = std::mem::take(&mut self.pair_flux);
-        flux.resize(nb.index.len(), PairFlux::default());
-        let mut plane_pw = vec![0.0; n];
+        flux.resize(nb.index.len(), [0.0; 3]);
+        let mut row_power = vec![(0.0, 0.0); n];
         {
             let blocks = row_blocks(nb, n, &mut flux);
             blocks
                 .into_par_iter()
-                .zip(plane_pw.par_chunks_mut(ROW_BLOCK))
+                .zip(row_power.par_chunks_mut(ROW_BLOCK))
                 .for_each(|((p0, p1, fl), pw)| {
                     let base = nb.offsets[p0];
                     for i in p0..p1 {
+                        let row = nb.row(i).start - base..nb.row(i).end - base;
                         if !p.active[i] {
-                            for v in &mut fl[nb.row(i).start - base..nb.row(i).end - base] {
-                                *v = PairFlux::default();
-                            }
+                            fl[row].fill([0.0; 3]);
                             continue;
                         }
                         let ti = &tau[i];
-                        let tci = tau_c.map_or(&zero_mat, |t| &t[i]);
+                        let mut diss = 0.0;
                         let mut plane_power = 0.0;
                         for e in nb.row(i) {
                             let j = nb.index[e] as usize;
                             if j <= i {
                                 continue;
                             }
-                            let Some(pf) = pair(i, e, ti, tci) else {
-                                fl[e - base] = PairFlux::default();
+                            let Some((f, fd)) = pair(i, e, ti) else {
+                                fl[e - base] = [0.0; 3];
                                 continue;
                             };
-                            fl[e - base] = pf;
-                            // work of a moving plane (S6): with v_g = R v_k + 2U_g for the
-                            // image g of k, the stress power of the real half is
-                            // −Σ_i V_i σ_i:L_i + Σ_{i,g} (τ_i β_ig)·U_g, U_g = Σ over the
-                            // reflected axes of the planes' velocities
-                            if j >= n {
+                            fl[e - base] = f;
+                            if j < n {
+                                diss += dot(
+                                    fd,
+                                    [
+                                        p.v[i][0] - p.v[j][0],
+                                        p.v[i][1] - p.v[j][1],
+                                        p.v[i][2] - p.v[j][2],
+                                    ],
+                                );
+                            } else {
+                                diss += dot(fd, p.v[i]);
+                                // work of a moving plane (S6): with v_g = R v_k + 2U_g for
+                                // the image g of k, the stress power of the real half is
+                                // −Σ_i V_i σ_i:L_i + Σ_{i,g} (τ_i β_ig)·U_g, U_g = Σ over
+                                // the reflected axes of the planes' velocities
                                 let tib = mat_vec(ti, beta[e]);
                                 for (a, &k) in gh.plane[j - n].iter().enumerate() {
                                     if k != NO_PLANE {
@@ -380,22 +364,22 @@ impl Simulation {
                                 }
                             }
                         }
-                        pw[i - p0] = plane_power;
+                        pw[i - p0] = (diss, plane_power);
                     }
                 });
         }
-        // pass B: each real row sums its pairs in row order (per particle: internal +
-        // dissipative + balanced-contact force, dissipative force, power of moving planes,
-        // balanced-contact force)
-        type PerParticle = ([f64; 3], [f64; 3], f64, [f64; 3]);
-        let mut fint: Vec<PerParticle> = vec![([0.0; 3], [0.0; 3], 0.0, [0.0; 3]); n];
+        // pass B: each real row sums its pairs in row order, and the balanced-contact part
+        // (C2: the pair force ½(τ^c_i + τ^c_j)·β_ij) where either side carries one (per
+        // particle: internal + dissipative + balanced-contact force, dissipated power,
+        // power of moving planes, balanced-contact force)
+        type PerParticle = ([f64; 3], f64, f64, [f64; 3]);
+        let mut fint: Vec<PerParticle> = vec![([0.0; 3], 0.0, 0.0, [0.0; 3]); n];
         let fl = &flux;
         fint.par_iter_mut().enumerate().for_each(|(i, out)| {
             if !p.active[i] {
                 return;
             }
             let mut f = [0.0; 3];
-            let mut fd = [0.0; 3];
             let mut fc = [0.0; 3];
             for e in nb.row(i) {
                 let j = nb.index[e] as usize;
@@ -405,21 +389,32 @@ impl Simulation {
                 let pf = if j > i {
                     fl[e]
                 } else {
-                    fl[nb.rev[e] as usize].negated()
+                    fl[nb.rev[e] as usize].map(|v| -v)
                 };
                 for a in 0..3 {
-                    f[a] += pf.f[a];
-                    fd[a] += pf.fd[a];
-                    fc[a] += pf.fc[a];
+                    f[a] += pf[a];
+                }
+                if let Some(tc) = tau_c {
+                    if (has_tc[i] || has_tc[j]) && ae[j] {
+                        let (tci, tcj) = (&tc[i], &tc[j]);
+                        let cbar: Mat3 = std::array::from_fn(|a| {
+                            std::array::from_fn(|c| 0.5 * (tci[a][c] + tcj[a][c]))
+                        });
+                        let tcb = mat_vec(&cbar, beta[e]);
+                        for a in 0..3 {
+                            fc[a] += tcb[a];
+                        }
+                    }
                 }
             }
             for a in 0..3 {
                 f[a] += fc[a];
             }
-            *out = (f, fd, plane_pw[i], fc);
+            let (diss, plane_power) = row_power[i];
+            *out = (f, diss, plane_power, fc);
         });
         let cf = &self.contact_force;
-        let diss = det_sum(n, |i| dot(fint[i].1, p.v[i]));
+        let diss = det_sum(n, |i| fint[i].1);
         let plane_power = det_sum(n, |i| fint[i].2);
         let groups = &self.groups;
         let presc = det_sum(n, |i| {

@@ -149,7 +149,7 @@ pub struct Simulation {
     /// The neighbour list before the last rebuild (its buffers are reused by the next).
     nb_old: Neighbours,
     /// Per CSR entry, the pair force of the last step (scratch, reused between steps).
-    pair_flux: Vec<forces::PairFlux>,
+    pair_flux: Vec<[f64; 3]>,
     /// Rows swept by the face sweeps, over all geometry updates (for reports).
     pub rows_swept: u64,
     /// β_pq per CSR entry, formed once per geometry update (exactly antisymmetric).
