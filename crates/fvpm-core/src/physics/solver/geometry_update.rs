@@ -106,14 +106,19 @@ impl Simulation {
         let g = &self.ghosts;
         let tol = self.options.geometry_tolerance;
         self.rows_swept += if tol > 0.0 {
-            // the rows of particles that flowed plastically in the last step (and of their
-            // images) are swept whatever they moved: the lag is for elastic and resting
-            // material, where an O(tol) error in Γ is an O(tol) error in a small strain;
-            // where the material flows, the geometry steers the localisation (a neck)
+            // the rows of particles that flowed plastically or carried a contact force in
+            // the last step (and of their images) are swept whatever they moved: the lag is
+            // for elastic and resting material, where an O(tol) error in Γ is an O(tol)
+            // error in a small strain; where the material flows, the geometry steers the
+            // localisation (a neck), and the contact layer is where the loads are read
             let n = p.len();
+            let cf = &self.contact_force;
             let always: Vec<bool> = (0..g.x.len())
                 .into_par_iter()
-                .map(|j| p.eps_dot_p[g.source(j, n)] > 0.0)
+                .map(|j| {
+                    let k = g.source(j, n);
+                    p.eps_dot_p[k] > 0.0 || cf[k] != [0.0; 3]
+                })
                 .collect();
             geometry::compute_lagged_into(
                 &mut self.geo,

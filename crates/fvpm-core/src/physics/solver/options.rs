@@ -51,7 +51,8 @@ pub struct SolverOptions {
     pub geometry_interval: u32,
     /// G2, the lagged sweep (`docs/theory.md` §2.6): at a geometry update, sweep again only
     /// the particles whose boxes and neighbours' boxes have moved relative to each other by
-    /// more than this fraction of the particle's half-width since its last sweep; the
+    /// more than this fraction of the particle's half-width since its last sweep, and the
+    /// particles that flowed plastically or carried a contact force in the last step; the
     /// others keep that sweep's Γ, B and volume moments (an O(tolerance) relative error,
     /// which does not accumulate). 0: every particle is swept at every update.
     pub geometry_tolerance: f64,
@@ -133,7 +134,7 @@ impl Default for SolverOptions {
             gravity: [0.0; 3],
             damage_deletion: true,
             geometry_interval: 1,
-            geometry_tolerance: 1e-3,
+            geometry_tolerance: 0.0,
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
             h_per_axis: false,
