@@ -586,6 +586,22 @@ fn lagged_start(
     (nb, g, mem)
 }
 
+/// One lagged update of a moved cloud on the same list: its boxes, active flags and the
+/// rows swept.
+fn resweep(
+    g: &mut Geometry,
+    mem: &mut fvpm_core::geometry::SweepMemory,
+    tol: f64,
+    moved: &[[f64; 3]],
+    h: &[f64],
+    nb: &Neighbours,
+) -> (Boxes, Vec<bool>, usize) {
+    let b = Boxes::new(moved, h);
+    let active = vec![true; moved.len()];
+    let swept = fvpm_core::geometry::compute_lagged_into(g, mem, tol, &[], &b, moved, &active, nb);
+    (b, active, swept)
+}
+
 #[test]
 fn the_lagged_sweep_keeps_rows_that_did_not_move_relative_to_each_other() {
     let (x, h) = random_cloud(11, 4, 0.75, 1.5);
@@ -599,18 +615,7 @@ fn the_lagged_sweep_keeps_rows_that_did_not_move_relative_to_each_other() {
         .iter()
         .map(|p| std::array::from_fn(|a| p[a] + shift[a]))
         .collect();
-    let b = Boxes::new(&moved, &h);
-    let active = vec![true; x.len()];
-    let swept = fvpm_core::geometry::compute_lagged_into(
-        &mut g,
-        &mut mem,
-        tol,
-        &[],
-        &b,
-        &moved,
-        &active,
-        &nb,
-    );
+    let (b, active, swept) = resweep(&mut g, &mut mem, tol, &moved, &h, &nb);
     assert_eq!(swept, 0);
     assert_eq!(g.gamma, before.gamma);
     let exact = compute(&b, &moved, &active, &nb);
@@ -633,18 +638,7 @@ fn the_lagged_sweep_sweeps_exactly_the_rows_a_moved_box_belongs_to() {
     let k = x.len() / 2;
     let mut moved = x.clone();
     moved[k][1] += 0.01 * h[k]; // ten times the tolerance
-    let b = Boxes::new(&moved, &h);
-    let active = vec![true; x.len()];
-    let swept = fvpm_core::geometry::compute_lagged_into(
-        &mut g,
-        &mut mem,
-        tol,
-        &[],
-        &b,
-        &moved,
-        &active,
-        &nb,
-    );
+    let (b, active, swept) = resweep(&mut g, &mut mem, tol, &moved, &h, &nb);
     // row k and every row that names k
     let rows: Vec<usize> = (0..x.len())
         .filter(|&p| p == k || nb.row(p).any(|e| nb.index[e] as usize == k))
@@ -681,18 +675,7 @@ fn the_lagged_geometry_errs_by_the_order_of_its_tolerance() {
         .iter()
         .map(|p| [p[0] * (1.0 + strain), p[1], p[2]])
         .collect();
-    let b = Boxes::new(&moved, &h);
-    let active = vec![true; x.len()];
-    let swept = fvpm_core::geometry::compute_lagged_into(
-        &mut g,
-        &mut mem,
-        tol,
-        &[],
-        &b,
-        &moved,
-        &active,
-        &nb,
-    );
+    let (b, active, swept) = resweep(&mut g, &mut mem, tol, &moved, &h, &nb);
     assert_eq!(swept, 0);
     let exact = compute(&b, &moved, &active, &nb);
     let mut worst: f64 = 0.0;
