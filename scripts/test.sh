@@ -18,6 +18,9 @@
 # The HDF5 library is built from source by cargo (hdf5-metno-src) and needs cmake >= 3.18:
 # if none is on PATH, cmake is installed from PyPI into target/cmake-venv first.
 #
+# 3. MPI: scripts/mpi-check.sh builds the CLI with `--features mpi` (MPI from PyPI wheels,
+#    scripts/mpi-env.sh) and checks that 1, 2 and 3 ranks give the one-process bits.
+#
 # Environment: PYTHON picks the interpreter that creates the venv (default python3).
 set -euo pipefail
 
@@ -108,5 +111,11 @@ section "Peer benchmark smoke: benches/peers/run.py --smoke (fvpm and LAMMPS SMD
 # installed; 12 s here with a warm pip cache). It uses the debug CLI built above instead of
 # building a release one.
 "${PYTHON:-python3}" benches/peers/run.py --smoke --fvpm "$ROOT/target/debug/fvpm" --out "$ROOT/target/peers-smoke"
+
+section "MPI: scripts/mpi-check.sh (1, 2, 3 ranks and a resume, bit-identical to one process)"
+# The CLI built with `--features mpi` against the PyPI mpich wheel (scripts/mpi-env.sh
+# installs it with libclang into target/mpi-venv on first use), run under mpiexec on a
+# coarse scratch. Skipped, with the reason, only if that install is impossible.
+bash scripts/mpi-check.sh "$ROOT/target/debug/fvpm"
 
 section "All tests passed ($((SECONDS - START)) s)"

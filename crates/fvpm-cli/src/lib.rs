@@ -12,14 +12,32 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use fvpm_core::converge;
+use fvpm_core::distributed::Collective;
 use fvpm_core::recipe::{self, LoadedAny};
 use fvpm_core::run::checkpoint::{self, CheckpointError};
 use fvpm_core::run::{Outputs, Run};
+
+#[cfg(feature = "mpi")]
+pub mod ranks;
+
+/// The ranks of a distributed run (built with `--features mpi` and started by mpirun with
+/// more than one process), or `None`.
+fn world() -> Option<Arc<dyn Collective>> {
+    #[cfg(feature = "mpi")]
+    {
+        ranks::world()
+    }
+    #[cfg(not(feature = "mpi"))]
+    {
+        None
+    }
+}
 
 /// Exit code for a bad case or bad arguments.
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -181,6 +199,12 @@ where
             eprintln!("fvpm: cannot set up {n} threads: {e}");
             return 1;
         }
+    }
+    if let (Some(w), Action::Check | Action::Converge) = (world(), action) {
+        if w.rank() == 0 {
+            eprintln!("fvpm: `check` and `converge` run in one process: start them without mpirun (only `run` and `resume` are distributed)");
+        }
+        return EXIT_BAD_INPUT;
     }
     if action == Action::Resume {
         if !cli.common.set.is_empty() {
@@ -462,15 +486,33 @@ fn check(loaded: &LoadedAny) -> Result<i32> {
 
 fn run(loaded: &LoadedAny, common: &Common) -> Result<i32> {
     let t0 = Instant::now();
-    let run = match build(loaded) {
+    let mut run = match build(loaded) {
         Ok(r) => r,
         Err(code) => return Ok(code),
     };
+    let writer = distribute(&mut run)?;
     let dir =
         fvpm_core::case::resolve_output_dir(&loaded.file, &run.output.dir, common.out.as_deref());
-    let outputs = Outputs::start(&dir, &run)
-        .with_context(|| format!("writing the first outputs into {}", dir.display()))?;
-    drive(run, outputs, common, t0)
+    let outputs = if writer {
+        Outputs::start(&dir, &run)
+            .with_context(|| format!("writing the first outputs into {}", dir.display()))?
+    } else {
+        Outputs::new(&dir, &run)
+    };
+    drive(run, outputs, common, t0, writer)
+}
+
+/// Divide the run among the ranks of a distributed run (nothing in one process). True on
+/// the rank that writes the outputs (rank 0, or the only process).
+fn distribute(run: &mut Run) -> Result<bool> {
+    let Some(w) = world() else {
+        return Ok(true);
+    };
+    let rank = w.rank();
+    run.sim
+        .distribute(w)
+        .context("dividing the run among the MPI ranks")?;
+    Ok(rank == 0)
 }
 
 fn resume(path: &Path, common: &Common) -> Result<i32> {
@@ -485,13 +527,14 @@ fn resume(path: &Path, common: &Common) -> Result<i32> {
             });
         }
     };
-    let (run, mut outputs) = (resumed.run, resumed.outputs);
-    if let Some(dir) = &common.out {
+    let (mut run, mut outputs) = (resumed.run, resumed.outputs);
+    let writer = distribute(&mut run)?;
+    if let (Some(dir), true) = (&common.out, writer) {
         outputs
             .relocate(dir)
             .with_context(|| format!("moving the outputs to {}", dir.display()))?;
     }
-    if !common.quiet {
+    if !common.quiet && writer {
         eprintln!(
             "fvpm: resuming {} at step {}, t = {:.3e} s",
             path.display(),
@@ -499,7 +542,7 @@ fn resume(path: &Path, common: &Common) -> Result<i32> {
             run.sim.time
         );
     }
-    drive(run, outputs, common, t0)
+    drive(run, outputs, common, t0, writer)
 }
 
 /// Progress on stderr: a bar on a terminal, else a line every 10 s (nothing when quiet).
@@ -672,11 +715,25 @@ fn report_failure(failure: &str, dir: &Path) -> i32 {
 }
 
 /// Steps `run` to its end with the scheduled outputs and progress on stderr, then writes
-/// the results: shared by `run` and `resume` of every case. The exit code.
-fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Result<i32> {
+/// the results: shared by `run` and `resume` of every case. The exit code. In a
+/// distributed run every rank steps; only the `writer` writes and reports.
+fn drive(
+    mut run: Run,
+    mut outputs: Outputs,
+    common: &Common,
+    t0: Instant,
+    writer: bool,
+) -> Result<i32> {
     let dir = outputs.dir.clone();
     let (time0, step0, end) = (run.sim.time, run.sim.step, run.end_time());
-    if !common.quiet {
+    let ranks = run.sim.rank_and_size().1;
+    if !common.quiet && writer {
+        if ranks > 1 {
+            eprintln!(
+                "fvpm: {ranks} MPI ranks × {} threads",
+                rayon::current_num_threads()
+            );
+        }
         let sim = &run.sim;
         eprintln!(
             "fvpm: {} particles, dt {:.3e} s, ~{:.0} steps to t = {:.3e} s → {}",
@@ -690,7 +747,7 @@ fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Re
             eprintln!("fvpm: {line}");
         }
     }
-    let mut progress = Progress::new(common.quiet, time0, end);
+    let mut progress = Progress::new(common.quiet || !writer, time0, end);
     let mut failure = None;
     while !run.finished() {
         if let Err(e) = run.step() {
@@ -698,6 +755,14 @@ fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Re
             break;
         }
         let wall = t0.elapsed().as_secs_f64();
+        if ranks > 1 && outputs.checkpoint_due(&run) {
+            // every rank: the writer's geometry must be the whole one (a collective)
+            run.sim.gather_geometry();
+        }
+        if !writer {
+            outputs.pass(&run);
+            continue;
+        }
         outputs
             .after_step(&run, wall)
             .with_context(|| format!("writing outputs into {}", dir.display()))?;
@@ -714,6 +779,30 @@ fn drive(mut run: Run, mut outputs: Outputs, common: &Common, t0: Instant) -> Re
     }
     progress.finish();
     let wall = t0.elapsed().as_secs_f64();
+    if ranks > 1 && common.profile {
+        // every rank its own line: the share of the work and the cost of the exchanges
+        let sim = &run.sim;
+        let (owned, rows) = sim.owned_and_rows();
+        let ex = sim.profile().seconds(fvpm_core::profile::Phase::Exchange);
+        eprintln!(
+            "fvpm: rank {} of {ranks}: owns {owned} particles, computes {rows} rows (with the halo), exchange {ex:.3} s ({:.3} ms per step), {:.1} MB sent and received",
+            sim.rank_and_size().0,
+            1e3 * ex / (sim.step - step0).max(1) as f64,
+            sim.bytes_exchanged() as f64 / 1e6
+        );
+    }
+    if !writer {
+        // the state is the same on every rank, and so is a failure: rank 0 reports it
+        return Ok(match failure {
+            Some(e) => {
+                if !common.quiet {
+                    eprintln!("fvpm: rank {}: stopped: {e}", run.sim.rank_and_size().0);
+                }
+                EXIT_INSTABILITY
+            }
+            None => 0,
+        });
+    }
     let summary = outputs
         .finish(&run, wall, failure.clone())
         .with_context(|| format!("writing the results into {}", dir.display()))?;

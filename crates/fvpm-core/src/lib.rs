@@ -62,7 +62,7 @@ pub mod scene;
 
 pub use geometry::{cloud, error, neighbours};
 pub use io::snapshot;
-pub use physics::solver::profile;
+pub use physics::solver::{distributed, profile};
 pub use physics::{contact, material, solver};
 pub use run::converge;
 #[cfg(feature = "plots")]

@@ -183,7 +183,7 @@ pub fn compute_into(
     active: &[bool],
     nb: &Neighbours,
 ) {
-    compute_rows(g, None, boxes, x, active, nb);
+    compute_rows(g, None, None, boxes, x, active, nb);
 }
 
 /// What the lagged sweep (G2, `docs/theory.md` §2.6) remembers of each row's last sweep.
@@ -264,7 +264,24 @@ pub fn compute_lagged_into(
     active: &[bool],
     nb: &Neighbours,
 ) -> usize {
-    compute_rows(g, Some((mem, tol, always)), boxes, x, active, nb)
+    compute_rows(g, Some((mem, tol, always)), None, boxes, x, active, nb)
+}
+
+/// [`compute_into`] (`lag` = None) or [`compute_lagged_into`] (`lag` = the memory, the
+/// tolerance and the rows always swept) of the rows p with `rows[p]` only: a distributed
+/// run's share, with the rows its own ones read. The other rows keep what they held (the
+/// lag's memory included). The volumes are gathered for every row, and are right for those
+/// whose own and neighbours' rows are swept. Returns the number of rows swept.
+pub fn compute_share_into(
+    g: &mut Geometry,
+    lag: Option<(&mut SweepMemory, f64, &[bool])>,
+    rows: &[bool],
+    boxes: &Boxes,
+    x: &[[f64; 3]],
+    active: &[bool],
+    nb: &Neighbours,
+) -> usize {
+    compute_rows(g, lag, Some(rows), boxes, x, active, nb)
 }
 
 /// The relative placement of row p's boxes now, compared with its last sweep: `true` if
@@ -310,6 +327,7 @@ fn row_offsets(p: usize, boxes: &Boxes, nb: &Neighbours, rel: &mut [[f64; 6]]) {
 fn compute_rows(
     g: &mut Geometry,
     mut lag: Option<(&mut SweepMemory, f64, &[bool])>,
+    mask: Option<&[bool]>,
     boxes: &Boxes,
     x: &[[f64; 3]],
     active: &[bool],
@@ -397,6 +415,9 @@ fn compute_rows(
                 let base = nb.offsets[p0];
                 let mut count = 0;
                 for p in p0..p1 {
+                    if mask.is_some_and(|m| !m[p]) {
+                        continue;
+                    }
                     let r = nb.row(p);
                     let rows = r.start - base..r.end - base;
                     if let Some(tol) = lim_per_h {

@@ -32,6 +32,8 @@
 //! broad phase is a per-particle box test |x_i − x_s|_∞ < R + h_i, parallel with rayon.
 
 use parry3d_f64::query::PointQuery;
+
+use crate::physics::exact_sum::ExactSum;
 use parry3d_f64::shape::Ball;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -289,7 +291,10 @@ fn penalty(
 /// for C2. `modulus[m]` is the P-wave modulus ρ0c_p² and `rho0[m]` the reference density of
 /// material m. `near[i]` receives the springs of the tools whose contact point lies
 /// within [`NEAR_CONTACT`]·ℓ_i of the tool's surface or inside it: the particles whose
-/// next step may carry a penalty spring, for the solver's time step.
+/// next step may carry a penalty spring, for the solver's time step. With `rows` only the
+/// particles i with `rows[i]` are evaluated (a distributed run's share). Returns, per
+/// tool, the exact sum ([`ExactSum`]) of the forces on it from the particles i with
+/// `counted(i)`.
 #[allow(clippy::too_many_arguments)]
 pub fn tool_forces(
     tools: &[Tool],
@@ -306,7 +311,9 @@ pub fn tool_forces(
     out: &mut [[f64; 3]],
     moment: &mut [[[f64; 3]; 3]],
     near: &mut [NearContact],
-) -> Vec<[f64; 3]> {
+    rows: Option<&[bool]>,
+    counted: &(dyn Fn(usize) -> bool + Sync),
+) -> Vec<[ExactSum; 3]> {
     out.par_iter_mut().for_each(|f| *f = [0.0; 3]);
     moment.par_iter_mut().for_each(|m| *m = [[0.0; 3]; 3]);
     near.par_iter_mut()
@@ -322,6 +329,9 @@ pub fn tool_forces(
             .into_par_iter()
             .map(|i| {
                 let none = ([0.0; 3], [0.0; 3], false);
+                if rows.is_some_and(|r| !r[i]) {
+                    return none;
+                }
                 if !active[i] || exposed.is_some_and(|a| a[i] <= 0.0) || mass[i] <= 0.0 {
                     return none;
                 }
@@ -392,13 +402,15 @@ pub fn tool_forces(
                 }
             })
             .collect();
-        let mut total = [0.0; 3];
-        for (((o, m), nr), (f, r, close)) in out
+        let mut total = [ExactSum::new(); 3];
+        for (i, (((o, m), nr), (f, r, close))) in out
             .iter_mut()
             .zip(moment.iter_mut())
             .zip(near.iter_mut())
             .zip(&per)
+            .enumerate()
         {
+            let count = counted(i);
             if *close {
                 nr.alpha += alpha;
                 nr.zeta = nr.zeta.max(zeta);
@@ -406,7 +418,9 @@ pub fn tool_forces(
             }
             for a in 0..3 {
                 o[a] += f[a];
-                total[a] -= f[a];
+                if count {
+                    total[a].add(-f[a]);
+                }
                 for b in 0..3 {
                     m[a][b] += f[a] * r[b];
                 }

@@ -67,6 +67,24 @@ impl Outputs {
         Ok(false)
     }
 
+    /// True if the next [`Outputs::after_step`] writes a checkpoint (a distributed run's
+    /// ranks then first gather the geometry: [`crate::solver::Simulation::gather_geometry`]).
+    pub fn checkpoint_due(&self, run: &Run) -> bool {
+        run.sim.time >= self.next_checkpoint
+    }
+
+    /// Keep the schedule of [`Outputs::after_step`] without writing anything (the ranks
+    /// of a distributed run other than the one that writes).
+    pub fn pass(&mut self, run: &Run) {
+        let t = run.sim.time;
+        if t >= self.next_snapshot {
+            self.next_snapshot = next_due(t, run.output.snapshot_interval);
+        }
+        if t >= self.next_checkpoint {
+            self.next_checkpoint = next_due(t, run.output.checkpoint_interval);
+        }
+    }
+
     /// The final snapshot and the results ([`write_results`]); `wall` is the wall time of
     /// this part of the run (s), added to that of the earlier parts in summary.json.
     pub fn finish(

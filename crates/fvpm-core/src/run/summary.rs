@@ -240,7 +240,13 @@ pub struct Summary {
     pub end_time_s: f64,
     pub simulated_time_s: f64,
     pub wall_seconds: f64,
+    /// Threads per process.
     pub threads: usize,
+    /// Processes of a distributed run (MPI ranks; 1 in one process).
+    pub ranks: usize,
+    /// Bytes the writing rank sent and received in the distributed run's exchanges (0 in
+    /// one process).
+    pub bytes_exchanged: u64,
     pub particle_steps_per_second: f64,
     pub last_dt_s: f64,
     pub deleted_particles: usize,
@@ -401,6 +407,8 @@ pub fn summary(
         simulated_time_s: sim.time,
         wall_seconds,
         threads,
+        ranks: sim.rank_and_size().1,
+        bytes_exchanged: sim.bytes_exchanged(),
         particle_steps_per_second: if wall_seconds > 0.0 {
             n as f64 * steps as f64 / wall_seconds
         } else {

@@ -124,15 +124,18 @@ impl Simulation {
                 factor,
             });
         }
+        // (on the rows each rank computed: a distributed run's owners, merged)
+        let part = self.partition.as_ref();
         let isolated = (0..p.len()).into_par_iter().find_first(|&i| {
             p.active[i]
+                && part.is_none_or(|q| q.owns(i))
                 && self.had_neighbours[i]
                 && !self
                     .nb
                     .row(i)
                     .any(|e| self.beta[e].iter().any(|&b| b != 0.0))
         });
-        if let Some(i) = isolated {
+        if let Some(i) = self.first_over_ranks(isolated) {
             return Err(SolverError::Isolated {
                 step,
                 particle: i,

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::math::{det_sum, dot, invert3, mat_vec};
+use super::math::{dot, invert3, mat_vec};
 use super::planes::NO_PLANE;
 use super::tool_contact::cell_half_extents;
 use super::{ContactSurface, Kind, Simulation};
@@ -54,12 +54,17 @@ impl Simulation {
         // the re-measured cell half-extents are read only by the contact (C1′)
         let stencil_cell =
             !self.tools.is_empty() && self.options.contact_surface == ContactSurface::Stencil;
+        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
             .zip(self.surface_offset.par_iter_mut())
             .enumerate()
             .for_each(|(i, ((l, corr), off))| {
+                // a distributed run's other rows come from their owners
+                if rows.is_some_and(|r| !r[i]) {
+                    return;
+                }
                 *l = [[0.0; 3]; 3];
                 *corr = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
                 *off = [0.0; 3];
@@ -315,6 +320,7 @@ impl Simulation {
         let mut flux = std::mem::take(&mut self.pair_flux);
         flux.resize(nb.index.len(), [0.0; 3]);
         let mut row_power = vec![(0.0, 0.0); n];
+        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
         {
             let blocks = row_blocks(nb, n, &mut flux);
             blocks
@@ -324,7 +330,7 @@ impl Simulation {
                     let base = nb.offsets[p0];
                     for i in p0..p1 {
                         let row = nb.row(i).start - base..nb.row(i).end - base;
-                        if !p.active[i] {
+                        if !p.active[i] || rows.is_some_and(|r| !r[i]) {
                             fl[row].fill([0.0; 3]);
                             continue;
                         }
@@ -376,7 +382,7 @@ impl Simulation {
         let mut fint: Vec<PerParticle> = vec![([0.0; 3], 0.0, 0.0, [0.0; 3]); n];
         let fl = &flux;
         fint.par_iter_mut().enumerate().for_each(|(i, out)| {
-            if !p.active[i] {
+            if !p.active[i] || rows.is_some_and(|r| !r[i]) {
                 return;
             }
             let mut f = [0.0; 3];
@@ -414,10 +420,8 @@ impl Simulation {
             *out = (f, diss, plane_power, fc);
         });
         let cf = &self.contact_force;
-        let diss = det_sum(n, |i| fint[i].1);
-        let plane_power = det_sum(n, |i| fint[i].2);
         let groups = &self.groups;
-        let presc = det_sum(n, |i| {
+        let presc = |i: usize| {
             if let (true, Kind::Prescribed(k)) = (p.active[i], p.kind[i]) {
                 // the agent holding the masked components supplies −(internal + contact)
                 // force along them
@@ -429,7 +433,7 @@ impl Simulation {
             } else {
                 0.0
             }
-        });
+        };
         let total: Vec<[f64; 3]> = (0..n)
             .map(|i| {
                 [
@@ -440,13 +444,16 @@ impl Simulation {
             })
             .collect();
         // the tools' power on the particles: F·v_i, plus the balanced part (C2)
-        let contact_power = det_sum(n, |i| {
+        let contact_power = |i: usize| {
             if p.active[i] {
                 dot(cf[i], p.v[i]) + dot(fint[i].3, p.v[i])
             } else {
                 0.0
             }
-        });
+        };
+        // exact sums over the owned particles, merged over the ranks (distributed)
+        let [diss, plane_power, presc, contact_power] =
+            self.owned_sums(|i| [fint[i].1, fint[i].2, presc(i), contact_power(i)]);
         self.pair_flux = flux;
         (total, diss, presc + plane_power, contact_power)
     }
@@ -467,6 +474,7 @@ impl Simulation {
         let vgeo = &self.geo.volume;
         let material_volume = self.options.material_volume;
         let mass = &p.mass;
+        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
         p.rho
             .par_iter_mut()
             .zip(p.pressure.par_iter_mut())
@@ -478,7 +486,7 @@ impl Simulation {
             .enumerate()
             .for_each(
                 |(i, ((((((rho, pr), s), ep), edp), (dmg, temp)), (wp, fail)))| {
-                    if !act[i] {
+                    if !act[i] || rows.is_some_and(|r| !r[i]) {
                         return;
                     }
                     let m = &materials[mat[i] as usize];
@@ -518,7 +526,7 @@ impl Simulation {
                     *fail = deletion && *dmg >= 1.0;
                 },
             );
-        let work = plastic.iter().sum();
+        let work = self.owned_sum(|i| plastic[i]);
         let failed = (0..n).filter(|&i| fails[i]).collect();
         (work, failed)
     }

@@ -89,6 +89,23 @@ impl Simulation {
             self.h_build.clone_from(&g.h);
             self.h_build3.clone_from(&g.h3);
             self.neighbour_builds += 1;
+            // a distributed run divides the rows afresh (a function of the replicated
+            // state, the same on every rank)
+            let old_rows = self
+                .partition
+                .as_mut()
+                .map(|part| std::mem::take(&mut part.all_rows));
+            self.repartition();
+            if let (Some(old_rows), true, false) = (
+                old_rows,
+                self.options.geometry_tolerance > 0.0,
+                force_rebuild,
+            ) {
+                // the rows the lagged sweep carries across the rebuild that change hands
+                // bring their numbers (distributed.rs)
+                self.profile.switch(Phase::Exchange);
+                self.bring_carried_rows(&old_rows);
+            }
             self.profile.switch(Phase::Geometry);
             if self.options.geometry_tolerance > 0.0 {
                 if force_rebuild {
@@ -120,19 +137,43 @@ impl Simulation {
                     p.eps_dot_p[k] > 0.0 || cf[k] != [0.0; 3]
                 })
                 .collect();
-            geometry::compute_lagged_into(
-                &mut self.geo,
-                &mut self.sweep_memory,
-                tol,
-                &always,
-                &self.boxes,
-                &g.x,
-                &g.active,
-                &self.nb,
-            )
+            match self.partition.as_ref().map(|part| &part.rows[..]) {
+                None => geometry::compute_lagged_into(
+                    &mut self.geo,
+                    &mut self.sweep_memory,
+                    tol,
+                    &always,
+                    &self.boxes,
+                    &g.x,
+                    &g.active,
+                    &self.nb,
+                ),
+                Some(rows) => geometry::compute_share_into(
+                    &mut self.geo,
+                    Some((&mut self.sweep_memory, tol, &always)),
+                    rows,
+                    &self.boxes,
+                    &g.x,
+                    &g.active,
+                    &self.nb,
+                ),
+            }
         } else {
-            geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
-            g.x.len()
+            match self.partition.as_ref().map(|part| &part.rows[..]) {
+                None => {
+                    geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
+                    g.x.len()
+                }
+                Some(rows) => geometry::compute_share_into(
+                    &mut self.geo,
+                    None,
+                    rows,
+                    &self.boxes,
+                    &g.x,
+                    &g.active,
+                    &self.nb,
+                ),
+            }
         } as u64;
         let (nb, geo) = (&self.nb, &self.geo);
         self.beta.resize(nb.index.len(), [0.0; 3]);

@@ -1,23 +1,13 @@
 //! Small vector and 3×3 matrix helpers of the solver, and its deterministic sum.
 
-use rayon::prelude::*;
+use crate::physics::exact_sum::exact_sum_of;
 
 use crate::physics::material::Mat3;
 
-/// Deterministic sum: fixed chunks in parallel, combined in order.
+/// Deterministic sum: exact ([`crate::physics::exact_sum::ExactSum`]), rounded once, so that it depends neither on
+/// the thread count nor on how the particles are split among processes.
 pub(super) fn det_sum<F: Fn(usize) -> f64 + Sync>(n: usize, f: F) -> f64 {
-    const CHUNK: usize = 4096;
-    let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut s = 0.0;
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                s += f(i);
-            }
-            s
-        })
-        .collect();
-    parts.iter().sum()
+    exact_sum_of(n, |_| true, f).value()
 }
 
 pub(super) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -60,6 +60,7 @@ use crate::physics::solver::profile::{Phase, StepProfile};
 
 mod books;
 mod check;
+pub mod distributed;
 mod forces;
 mod geometry_update;
 mod math;
@@ -187,6 +188,8 @@ pub struct Simulation {
     cell_extent0: Vec<[f64; 3]>,
     /// Wall time per phase of the steps (read-only for the physics).
     profile: StepProfile,
+    /// A distributed run's division of the work (`None` in one process).
+    partition: Option<distributed::Partition>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -379,6 +382,7 @@ impl Simulation {
             deformation: Vec::new(),
             cell_extent0: Vec::new(),
             profile: StepProfile::default(),
+            partition: None,
         };
         if sim.options.h_follows_stretch {
             sim.h0.clone_from(&sim.particles.h);
@@ -639,7 +643,10 @@ impl Simulation {
         }
         let (wp, failed) = self.update_stress(dt);
         self.profile.exit();
+        let failed = self.failed_over_ranks(failed);
         if !failed.is_empty() {
+            // the deletion rebuilds the geometry of every rank's rows from the whole state
+            self.exchange_state();
             self.delete(&failed);
             self.update_geometry(true)?;
         }
@@ -659,6 +666,10 @@ impl Simulation {
         self.profile.exit();
         self.set_accelerations(&f);
         self.half_kick(dt);
+        // a distributed run: every rank gets the owners' end-of-step state
+        self.profile.enter(Phase::Exchange);
+        self.exchange_state();
+        self.profile.exit();
         // keep the images the mirror of the particles' end-of-step state (S6)
         self.profile.enter(Phase::Ghosts);
         self.sync_ghosts();

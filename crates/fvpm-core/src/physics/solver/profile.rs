@@ -33,6 +33,9 @@ pub enum Phase {
     Contact,
     /// The symmetry-plane images (S6): make, sync, prune.
     Ghosts,
+    /// A distributed run's end-of-step exchange of the owners' state (and the waiting for
+    /// it); zero in one process.
+    Exchange,
     /// The energy books, the checks (`check`) and the next time step.
     Books,
     /// The copy of the state a failed step is rolled back to.
@@ -42,7 +45,7 @@ pub enum Phase {
 }
 
 /// Number of phases.
-pub const PHASES: usize = 10;
+pub const PHASES: usize = 11;
 
 impl Phase {
     /// Every phase, in the order the reports list them.
@@ -54,6 +57,7 @@ impl Phase {
         Phase::Material,
         Phase::Contact,
         Phase::Ghosts,
+        Phase::Exchange,
         Phase::Books,
         Phase::Backup,
         Phase::Other,
@@ -69,6 +73,7 @@ impl Phase {
             Phase::Material => "material",
             Phase::Contact => "contact",
             Phase::Ghosts => "ghosts",
+            Phase::Exchange => "exchange",
             Phase::Books => "books",
             Phase::Backup => "backup",
             Phase::Other => "other",

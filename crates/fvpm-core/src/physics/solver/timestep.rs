@@ -27,7 +27,16 @@ impl Simulation {
     /// Largest stable step at Courant number `cfl` for the current state.
     pub fn stable_dt(&self, cfl: f64) -> f64 {
         let per = self.particle_dt();
-        let mut dt = per.iter().cloned().fold(f64::INFINITY, f64::min) * cfl;
+        // a distributed run: each rank's own particles (their contact springs read the
+        // geometry of their rows), then the smallest over the ranks
+        let part = self.partition.as_ref();
+        let mine = per
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| part.is_none_or(|q| q.owns(i)))
+            .map(|(_, &d)| d)
+            .fold(f64::INFINITY, f64::min);
+        let mut dt = self.min_over_ranks(mine) * cfl;
         if !dt.is_finite() {
             dt = 0.0;
         }

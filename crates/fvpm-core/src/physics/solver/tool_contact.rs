@@ -7,6 +7,7 @@ use super::math::{dot, mat_vec, IDENTITY};
 use super::{ContactSurface, Simulation};
 use crate::geometry::neighbours::Neighbours;
 use crate::physics::contact;
+use crate::physics::exact_sum::ExactSum;
 use crate::physics::material::Mat3;
 
 /// C1″: the offset from a particle's centre to the point of its carried cell, the
@@ -187,7 +188,8 @@ impl Simulation {
                 p.v[i]
             }
         };
-        self.tool_forces = contact::tool_forces(
+        let part = self.partition.as_ref();
+        let sums = contact::tool_forces(
             &self.tools,
             &p.x,
             &point_velocity,
@@ -209,7 +211,28 @@ impl Simulation {
             &mut self.contact_force,
             &mut self.contact_moment,
             &mut self.near_contact,
+            part.map(|q| &q.rows[..]),
+            &|i| part.is_none_or(|q| q.owns(i)),
         );
+        self.tool_forces = match part {
+            None => sums.iter().map(|s| s.map(|c| c.value())).collect(),
+            // merged over the ranks: the owned particles' exact sums (distributed.rs)
+            Some(q) => {
+                let mut words: Vec<i64> =
+                    sums.iter().flatten().flat_map(|c| c.to_words()).collect();
+                q.comm.sum_i64(&mut words);
+                words
+                    .chunks(3 * ExactSum::WORDS)
+                    .map(|t| {
+                        std::array::from_fn(|a| {
+                            ExactSum::from_words(&t[a * ExactSum::WORDS..(a + 1) * ExactSum::WORDS])
+                                .expect("words of one sum")
+                                .value()
+                        })
+                    })
+                    .collect()
+            }
+        };
     }
 }
 
