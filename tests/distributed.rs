@@ -7,16 +7,25 @@
 use fvpm_core::distributed::local_ranks;
 use fvpm_core::run::Run;
 
-/// The seed case on the tiny specimen of the other tests, half model or full, with the
-/// given extra settings.
+/// The seed case on the tiny specimen of the other tests, with the given extra settings;
+/// or, when the first of them is `tension`, `cases/validation/tension.toml` with the rest.
 fn tiny_run(extra: &[&str]) -> Run {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/scratch.toml");
-    let text = std::fs::read_to_string(path).expect("cases/scratch.toml");
-    let overrides: Vec<String> = fvpm_tests::tiny_scratch_overrides()
-        .into_iter()
-        .chain(extra.iter().map(|s| s.to_string()))
-        .collect();
-    Run::from_text(&text, "cases/scratch.toml", &overrides).expect("tiny case")
+    let (file, overrides): (&str, Vec<String>) = match extra.first() {
+        Some(&"tension") => (
+            "cases/validation/tension.toml",
+            extra[1..].iter().map(|s| s.to_string()).collect(),
+        ),
+        _ => (
+            "cases/scratch.toml",
+            fvpm_tests::tiny_scratch_overrides()
+                .into_iter()
+                .chain(extra.iter().map(|s| s.to_string()))
+                .collect(),
+        ),
+    };
+    let path = format!("{}/../{file}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("case file");
+    Run::from_text(&text, file, &overrides).expect("case")
 }
 
 /// Everything a step leaves that a later step or an output reads, as bits.
@@ -188,4 +197,27 @@ fn the_gathered_state_is_the_one_process_state() {
         assert!(s.ell == want.ell, "rank {r}: ℓ differs");
         assert!(*s == want, "rank {r}: the gathered state differs");
     }
+}
+
+/// Deletions (damage D ≥ 1) rebuild the geometry in the middle of a step, and the rows can
+/// change hands there before the forces read L and C: the bar pulled to failure with a
+/// weak layer that fails early (ε_f = 0.01), 16 particles deleted in 2 444 steps, where
+/// the slab cut runs through the neck.
+#[test]
+fn deletions_are_bit_identical_on_one_two_and_three_ranks() {
+    let extra = [
+        "tension",
+        "body[1].material.damage.d1=0.01",
+        "end_time=0.8e-5",
+    ];
+    let mut one = tiny_run(&extra);
+    for _ in 0..2444 {
+        one.step().expect("step");
+    }
+    assert!(
+        one.sim.removed.count >= 10,
+        "{} deleted: the test needs deletions",
+        one.sim.removed.count
+    );
+    check(&extra, 2444, false);
 }

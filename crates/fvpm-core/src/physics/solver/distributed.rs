@@ -52,10 +52,9 @@ pub(super) struct Partition {
     pub(super) owner: Vec<u32>,
     /// Per rank: the particles it owns, in increasing index.
     pub(super) owned_by: Vec<Vec<u32>>,
-    /// Per extended index (particles, then images): this rank computes its row.
-    pub(super) rows: Vec<bool>,
-    /// The rows of every rank (`all_rows[rank]` is `rows`), for what travels with a row
-    /// that changes hands at a rebuild.
+    /// Per rank and extended index (particles, then images): the rank computes the row
+    /// (its own and, for what travels with a row that changes hands at a rebuild, every
+    /// other rank's).
     pub(super) all_rows: Vec<Vec<bool>>,
     /// Bytes this rank sent and received in the state exchanges (for reports).
     pub(super) bytes_exchanged: u64,
@@ -66,6 +65,11 @@ pub(super) struct Partition {
 impl Partition {
     fn rank(&self) -> usize {
         self.comm.rank()
+    }
+
+    /// Per extended index: this rank computes the row.
+    pub(super) fn rows(&self) -> &[bool] {
+        &self.all_rows[self.rank()]
     }
 
     /// True if this rank owns real particle i.
@@ -115,7 +119,6 @@ impl Simulation {
             comm,
             owner: Vec::new(),
             owned_by: Vec::new(),
-            rows: Vec::new(),
             all_rows: Vec::new(),
             bytes_exchanged: 0,
             rotate,
@@ -141,7 +144,7 @@ impl Simulation {
             ),
             Some(p) => (
                 p.owned_by[p.comm.rank()].len(),
-                p.rows.iter().filter(|&&r| r).count(),
+                p.rows().iter().filter(|&&r| r).count(),
             ),
         }
     }
@@ -238,7 +241,6 @@ impl Simulation {
                 rows
             })
             .collect();
-        part.rows = part.all_rows[part.comm.rank()].clone();
     }
 
     /// The exact sum of f(i) over the real particles this rank owns, merged over the
@@ -301,25 +303,37 @@ impl Simulation {
         let Some(part) = &self.partition else {
             return mine;
         };
-        let n = self.particles.len();
-        let mut flags = vec![0i64; n];
+        let mine: Vec<usize> = mine.into_iter().filter(|&i| part.owns(i)).collect();
+        // a count first (one number per step), the particles only when there are any
+        let mut count = [mine.len() as i64];
+        part.comm.sum_i64(&mut count);
+        if count[0] == 0 {
+            return Vec::new();
+        }
+        let mut flags = vec![0i64; self.particles.len()];
         for &i in &mine {
-            if part.owns(i) {
-                flags[i] = 1;
-            }
+            flags[i] = 1;
         }
         part.comm.sum_i64(&mut flags);
-        (0..n).filter(|&i| flags[i] != 0).collect()
+        (0..flags.len()).filter(|&i| flags[i] != 0).collect()
     }
 
-    /// Send every owned particle's state to every rank (the end of a step, or before a
-    /// deletion rebuilds the geometry mid-step). Nothing in one process.
+    /// Send every owned particle's state to every rank (the end of a step). Nothing in one
+    /// process.
     pub(super) fn exchange_state(&mut self) {
         self.exchange_particles(false);
     }
 
+    /// [`Simulation::exchange_state`] with what the steps recompute before reading it
+    /// (L, C, the contact moments and arms, the cell offsets, ℓ): before a deletion's
+    /// mid-step rebuild, after which the forces read L and C of rows that may have just
+    /// changed hands.
+    pub(super) fn exchange_full_state(&mut self) {
+        self.exchange_particles(true);
+    }
+
     /// [`Simulation::exchange_state`], with `full` also what the steps recompute before
-    /// reading it (for a checkpoint, which stores it).
+    /// reading it (for a checkpoint, which stores it, and a deletion).
     fn exchange_particles(&mut self, full: bool) {
         let Some(part) = &self.partition else {
             return;

@@ -54,7 +54,7 @@ impl Simulation {
         // the re-measured cell half-extents are read only by the contact (C1′)
         let stencil_cell =
             !self.tools.is_empty() && self.options.contact_surface == ContactSurface::Stencil;
-        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
+        let rows = self.partition.as_ref().map(|part| part.rows());
         self.velocity_gradient
             .par_iter_mut()
             .zip(self.correction.par_iter_mut())
@@ -320,7 +320,7 @@ impl Simulation {
         let mut flux = std::mem::take(&mut self.pair_flux);
         flux.resize(nb.index.len(), [0.0; 3]);
         let mut row_power = vec![(0.0, 0.0); n];
-        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
+        let rows = self.partition.as_ref().map(|part| part.rows());
         {
             let blocks = row_blocks(nb, n, &mut flux);
             blocks
@@ -474,7 +474,7 @@ impl Simulation {
         let vgeo = &self.geo.volume;
         let material_volume = self.options.material_volume;
         let mass = &p.mass;
-        let rows = self.partition.as_ref().map(|part| &part.rows[..]);
+        let rows = self.partition.as_ref().map(|part| part.rows());
         p.rho
             .par_iter_mut()
             .zip(p.pressure.par_iter_mut())

@@ -137,7 +137,7 @@ impl Simulation {
                     p.eps_dot_p[k] > 0.0 || cf[k] != [0.0; 3]
                 })
                 .collect();
-            match self.partition.as_ref().map(|part| &part.rows[..]) {
+            match self.partition.as_ref().map(|part| part.rows()) {
                 None => geometry::compute_lagged_into(
                     &mut self.geo,
                     &mut self.sweep_memory,
@@ -159,7 +159,7 @@ impl Simulation {
                 ),
             }
         } else {
-            match self.partition.as_ref().map(|part| &part.rows[..]) {
+            match self.partition.as_ref().map(|part| part.rows()) {
                 None => {
                     geometry::compute_into(&mut self.geo, &self.boxes, &g.x, &g.active, &self.nb);
                     g.x.len()

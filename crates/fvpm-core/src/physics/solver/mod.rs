@@ -645,8 +645,10 @@ impl Simulation {
         self.profile.exit();
         let failed = self.failed_over_ranks(failed);
         if !failed.is_empty() {
-            // the deletion rebuilds the geometry of every rank's rows from the whole state
-            self.exchange_state();
+            // the deletion rebuilds the geometry, and the rows can change hands, before the
+            // forces read L and C of this step: a distributed run's ranks first get the
+            // whole state, L and C included
+            self.exchange_full_state();
             self.delete(&failed);
             self.update_geometry(true)?;
         }

@@ -211,7 +211,7 @@ impl Simulation {
             &mut self.contact_force,
             &mut self.contact_moment,
             &mut self.near_contact,
-            part.map(|q| &q.rows[..]),
+            part.map(|q| q.rows()),
             &|i| part.is_none_or(|q| q.owns(i)),
         );
         self.tool_forces = match part {
