@@ -64,13 +64,6 @@ fn fingerprint(run: &Run) -> Vec<u64> {
     }
     put(run.sim.time);
     put(run.sim.dt);
-    eprintln!(
-        "rank {:?}: {} steps, {} neighbour builds, {} rows swept",
-        run.sim.rank_and_size(),
-        run.sim.step,
-        run.sim.neighbour_builds,
-        run.sim.rows_swept
-    );
     out
 }
 
