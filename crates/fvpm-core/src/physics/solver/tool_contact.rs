@@ -31,8 +31,8 @@ fn cell_support_point(f: &Mat3, d0: &[f64; 3], n: [f64; 3]) -> [f64; 3] {
 /// The half-extents of particle i's material cell along the axes (C1′):
 ///
 /// ```text
-/// d_a = M_aa / A_a,   M_aa = ½Σ_j (x_j − x_i)_a β_ij,a,   A_a = Σ_j w_ja |β_ij,a|,
-/// w_ja = min(1, (x_j − x_i)_a² / (0.09 |x_j − x_i|²))
+/// d_a = M_aa / A_a,   M_aa = ½Σ_j g_ja (x_j − x_i)_a β_ij,a,   A_a = Σ_j g_ja w_ja |β_ij,a|,
+/// w_ja = min(1, (x_j − x_i)_a² / (0.09 |x_j − x_i|²)),   g_ja = max(0, 1 − |x_j − x_i|_a / 2h)
 /// ```
 ///
 /// the stencil's moment along a over its flux area along a, which is half the spacing of
@@ -43,7 +43,12 @@ fn cell_support_point(f: &Mat3, d0: &[f64; 3], n: [f64; 3]) -> [f64; 3] {
 /// particles, but together. The weight w fades out the pairs whose offset lies within 17°
 /// of the plane normal to a (side neighbours: their β_a comes from the tie-broken faces
 /// and has no moment along a), smoothly, so that d_a does not jump when a pair tilts. An
-/// axis without flux area gets h (the box half-width), and d_a ≤ h.
+/// axis without flux area gets h (the box half-width), and d_a ≤ h. The weight g fades out
+/// the pairs whose boxes barely overlap along a: at h = Δx the second shell, 2Δx away,
+/// overlaps by the tie-break's sliver yet carries a whole face of β, and counted in full it
+/// put a lattice's cells at up to 0.74Δx instead of 0.5Δx. On a lattice with h < Δx every
+/// pair with g > 0 along a has |x_j − x_i|_a = Δx, so d_a = Δx/2 exactly, as before (at
+/// h = Δx to the tie-break's 2ε).
 pub(super) fn cell_half_extents(
     i: usize,
     x: &[[f64; 3]],
@@ -63,10 +68,11 @@ pub(super) fn cell_half_extents(
         let dx = [xe[j][0] - x[i][0], xe[j][1] - x[i][1], xe[j][2] - x[i][2]];
         let d2 = dot(dx, dx);
         for a in 0..3 {
-            moment[a] += 0.5 * dx[a] * beta[e][a];
+            let g = (1.0 - dx[a].abs() / (2.0 * h)).max(0.0);
+            moment[a] += g * 0.5 * dx[a] * beta[e][a];
             if d2 > 0.0 {
                 let w = (dx[a] * dx[a] / (0.09 * d2)).min(1.0);
-                area[a] += w * beta[e][a].abs();
+                area[a] += g * w * beta[e][a].abs();
             }
         }
     }
@@ -239,7 +245,67 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::contact::{Motion, Sphere, Tool};
+    use crate::physics::material::Material;
     use crate::physics::solver::math::invert3;
+    use crate::physics::solver::{Kind, Setup};
+
+    /// C1″'s cells measured at t = 0 on a free lattice block are the lattice cells,
+    /// half-extents Δx/2 along every axis, for every particle (interior, faces, edges,
+    /// corners), whatever h/Δx up to 1. At h = Δx the boxes of the second shell (2Δx apart)
+    /// overlap by the tie-break's sliver, and their pairs carry a full face of β: counted
+    /// like the first shell, they put cells at up to 0.74Δx instead of 0.5Δx (the top
+    /// layer's at 0.69Δx), and the seed's scratch began 5 µm deep in the tool and stopped
+    /// at step 52.
+    #[test]
+    fn the_carried_cells_of_a_lattice_are_its_cells_for_any_box_size() {
+        let dx = 1e-4;
+        let (nx, ny, nz) = (5, 4, 4);
+        let mut x = Vec::new();
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    x.push([i as f64 * dx, j as f64 * dx, -(k as f64) * dx]);
+                }
+            }
+        }
+        let n = x.len();
+        for k in [0.6, 0.75, 0.9, 1.0] {
+            let setup = Setup {
+                h: vec![k * dx; n],
+                v: vec![[0.0; 3]; n],
+                material: vec![0; n],
+                kind: vec![Kind::Free; n],
+                materials: vec![Material::copper_seed()],
+                x: x.clone(),
+                tools: vec![Tool::Sphere(Sphere {
+                    radius: dx,
+                    centre: [0.0, 0.0, 10.0 * dx],
+                    velocity: [0.0; 3],
+                    motion: Motion::Fixed,
+                    stiffness: contact::DEFAULT_STIFFNESS,
+                    damping: 0.1,
+                    friction: 0.0,
+                })],
+                ..Default::default()
+            };
+            let sim = Simulation::new(setup).unwrap();
+            assert!(sim.carries_cell());
+            let worst = sim
+                .cell_extent0
+                .iter()
+                .flatten()
+                .map(|&d| (d / (0.5 * dx) - 1.0).abs())
+                .fold(0.0, f64::max);
+            // pairs that overlap by the tie-break's sliver only (h = Δx) keep a weight of
+            // up to 2ε = 2e-3
+            assert!(
+                worst < 5e-3,
+                "h = {k}Δx: a cell half-extent errs by {:.3e} of Δx/2",
+                worst
+            );
+        }
+    }
 
     /// C1″: the returned offset is the point of the ellipsoid S = F diag(d⁰) whose outward
     /// normal is −n, checked against the ellipsoid's own definition (|S⁻¹o| = 1, normal
