@@ -28,6 +28,10 @@ pub struct ScratchData {
     pub profile_x_m: f64,
     /// The undeformed surface level (m).
     pub level_m: f64,
+    /// The indenter's depth below that level and the finest particle spacing (m), as run:
+    /// the case title may name other values when `--set` changed them.
+    pub depth_m: f64,
+    pub spacing_m: f64,
 }
 
 impl ScratchData {
@@ -48,6 +52,8 @@ impl ScratchData {
             profile,
             profile_x_m: summary::profile_x(ind),
             level_m: s.initial_level,
+            depth_m: ind.depth,
+            spacing_m: s.finest_spacing,
         })
     }
 
@@ -86,7 +92,18 @@ impl ScratchData {
             profile: pc[0].iter().copied().zip(pc[1].iter().copied()).collect(),
             profile_x_m: keys.profile_x_m,
             level_m: keys.level_m,
+            depth_m: keys.depth_m,
+            spacing_m: keys.spacing_m,
         })
+    }
+
+    /// What was run, for the pictures' titles: "depth 20.0 µm, Δx 17.4 µm".
+    pub fn run_line(&self) -> String {
+        format!(
+            "depth {:.1} µm, Δx {:.1} µm",
+            1e6 * self.depth_m,
+            1e6 * self.spacing_m
+        )
     }
 
     /// Mean and standard deviation of (L, F, lateral) over the averaging window: the
@@ -242,6 +259,8 @@ struct Keys {
     window_s: [f64; 2],
     profile_x_m: f64,
     level_m: f64,
+    depth_m: f64,
+    spacing_m: f64,
 }
 
 impl Keys {
@@ -252,6 +271,8 @@ impl Keys {
             window_s: json.array2("averaging_window_s")?,
             profile_x_m: json.number("profile_x_m")?,
             level_m: json.number("reference_level_m")?,
+            depth_m: json.number("depth_m")?,
+            spacing_m: json.number("finest_spacing_m")?,
         })
     }
 
@@ -275,6 +296,8 @@ impl Keys {
             window_s: summary::averaging_window(ind),
             profile_x_m: summary::profile_x(ind),
             level_m: s.initial_level,
+            depth_m: ind.depth,
+            spacing_m: s.finest_spacing,
         })
     }
 }

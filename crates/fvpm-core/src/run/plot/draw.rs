@@ -219,9 +219,9 @@ pub fn forces_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError
     let w = d.window_s.map(|t| 1e3 * d.sliding_distance(t));
     let first = s.iter().copied().fold(0.0, f64::min);
     let title = if d.title.is_empty() {
-        "Loads on the indenter".to_string()
+        format!("Loads on the indenter ({})", d.run_line())
     } else {
-        format!("Loads on the indenter: {}", d.title)
+        format!("Loads on the indenter: {} ({})", d.title, d.run_line())
     };
     render("forces.png", (1200, 720), |root| {
         let mut chart = framed(
@@ -440,8 +440,9 @@ fn height_map_png(
 /// read.
 pub fn profile_png(d: &ScratchData, limits: &Limits) -> Result<Vec<u8>, PlotError> {
     let title = format!(
-        "Cross-section at x = {:.3} mm (mid-slide), heights from the undeformed level",
-        1e3 * d.profile_x_m
+        "Cross-section at x = {:.3} mm (mid-slide), heights from the undeformed level ({})",
+        1e3 * d.profile_x_m,
+        d.run_line()
     );
     render("profile.png", (1200, 650), |root| {
         profile_chart(
