@@ -712,11 +712,15 @@ impl Report {
                 })
             })
             .collect::<Result<Vec<_>, ConvergeError>>()?;
-        let title = summaries[finest]
+        let mut title = summaries[finest]
             .get("title")
             .and_then(|t| t.as_str())
             .unwrap_or("")
             .to_string();
+        // a scratch's depth as run (the title's text may name another when --set moved it)
+        if let Some(d) = summaries[finest].get("depth_m").and_then(|v| v.as_f64()) {
+            title = format!("{title} (depth {:.1} µm)", 1e6 * d);
+        }
         Ok(Report {
             case: case.to_string(),
             title,
