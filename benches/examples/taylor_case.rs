@@ -113,6 +113,25 @@ fn main() {
         mean(&out1) * 1e3,
         (mean(&out1) + r0 - mean(&out0)) * 1e3
     );
+    // the foot by initial layer (k = z⁰/Δx): its outermost centre and mean height at the
+    // end, to tell a foot that spreads as a whole from a skirt of the wall layer alone
+    let by_layer: Vec<String> = (0..6)
+        .map(|k| {
+            let (mut r, mut z, mut n) = (0.0f64, 0.0, 0usize);
+            for i in (0..p.len()).filter(|&i| p.active[i]) {
+                if (x0[i][2] / dx).round() as i64 == k {
+                    r = r.max(p.x[i][0].hypot(p.x[i][1]));
+                    z += p.x[i][2];
+                    n += 1;
+                }
+            }
+            format!("{k}: {:.3} at z {:.3}", r * 1e3, z / n.max(1) as f64 * 1e3)
+        })
+        .collect();
+    println!(
+        "outermost centre by initial layer (mm): {}",
+        by_layer.join("; ")
+    );
     println!(
         "{file} {}: {} particles, {} steps, {:.1} s: L = {:.3} mm, R = {:.3} mm, max eps_p {:.2}, max T {:.0} K, books {:.2e}, {} deleted{}",
         overrides.join(" "),
