@@ -45,6 +45,7 @@ fn every_validation_case_parses_and_builds() {
         "checkerboard.toml",
         "compression.toml",
         "patch.toml",
+        "simple_shear.toml",
         "taylor.toml",
         "taylor_steel.toml",
         "tension.toml",
