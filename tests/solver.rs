@@ -647,3 +647,58 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
     );
     assert!(e < 0.02, "energy balance error {e}");
 }
+
+#[test]
+fn plastic_pairs_threshold_damps_an_odd_even_shear_and_leaves_elastic_runs_alone() {
+    // S5′ (`docs/theory.md` §2): a shear v_x = γ̇z with every other layer offset by ±w is
+    // invisible to the central gradient beyond γ̇. With 2w = 0.5 γ̇Δz the residual jump is
+    // half the explained one, below the single threshold κ = 1, so only κ_p = 0 in the
+    // plastic pairs dissipates it: in the first steps (before waves from the free faces
+    // reach the inner layers) the energy the mode adds to the dissipation must be a good
+    // part of its kinetic energy ½mw² with κ_p = 0, and a tenth of that or less with
+    // κ_p = 1. An elastic run never uses κ_p: the same bits.
+    let dx = 1e-4;
+    let gdot = 2e4;
+    let w_mode = 0.25 * gdot * dx;
+    let run = |kp: f64, plastic: bool, w: f64| {
+        let x = lattice(8, 8, 8, dx);
+        let mut m = Material::copper_seed();
+        m.damage = None;
+        if plastic {
+            m.strength.a = 1e6; // yields at a shear strain of ~2e-5, in the first steps
+            m.strength.b = 0.0;
+        } else {
+            m.strength.a = 1e12;
+        }
+        let mut s = setup(x.clone(), dx, m);
+        s.v = (0..x.len())
+            .map(|i| {
+                let sgn = if (i / 64) % 2 == 0 { 1.0 } else { -1.0 };
+                [gdot * (x[i][2] - 4.0 * dx) + sgn * w, 0.0, 0.0]
+            })
+            .collect();
+        s.options.smooth_threshold_plastic = kp;
+        let mut sim = Simulation::new(s).unwrap();
+        let mode = 0.5 * sim.particles.mass.iter().sum::<f64>() * w_mode * w_mode;
+        for _ in 0..10 {
+            sim.step().unwrap();
+        }
+        (sim.energies.dissipated / mode, sim)
+    };
+    // the same shear without the mode: what the free faces' waves dissipate
+    let (b1, _) = run(1.0, true, 0.0);
+    let (b0, _) = run(0.0, true, 0.0);
+    let (d1, _) = run(1.0, true, w_mode);
+    let (d0, _) = run(0.0, true, w_mode);
+    let (m1, m0) = (d1 - b1, d0 - b0);
+    println!(
+        "dissipated in 10 steps by the mode, over its kinetic energy: {m1:.3e} with κ_p = 1, {m0:.3e} with κ_p = 0 (the shear alone: {b1:.3e}, {b0:.3e})"
+    );
+    assert!(
+        m0 > 0.2 && m0 > 10.0 * m1.abs(),
+        "κ_p = 0: {m0}, κ_p = 1: {m1}"
+    );
+    let (_, e1) = run(1.0, false, w_mode);
+    let (_, e0) = run(0.0, false, w_mode);
+    assert_eq!(e1.particles, e0.particles);
+}

@@ -290,9 +290,14 @@ impl Simulation {
                     0.5 * (ri[1] + rj[1]),
                     0.5 * (ri[2] + rj[2]),
                 ];
+                // S5′: a pair in plastic flow dissipates its residual beyond κ_p|pred|
+                let kappa = if p.eps_dot_p[i] > 0.0 || p.eps_dot_p[sj] > 0.0 {
+                    opts.smooth_threshold_plastic
+                } else {
+                    opts.smooth_threshold
+                };
                 let phi = if d2 > 0.0 && rd > 0.0 {
-                    let excess =
-                        dot(rec, rec).sqrt() - opts.smooth_threshold * dot(pred, pred).sqrt();
+                    let excess = dot(rec, rec).sqrt() - kappa * dot(pred, pred).sqrt();
                     (excess / d2.sqrt()).clamp(0.0, (rd / d2).min(1.0))
                 } else {
                     0.0

@@ -23,6 +23,11 @@ pub struct SolverOptions {
     /// κ: with MUSCL, only the part of the reconstructed jump |Δv_rec| beyond κ times the
     /// jump explained by the gradients is dissipated (0: all of it).
     pub smooth_threshold: f64,
+    /// κ_p: the κ of a pair of which either particle flows plastically (ε̇_p > 0), S5′
+    /// (`docs/theory.md` §2); the elastic pairs keep κ. The default κ_p = κ = 1 is the
+    /// single threshold; κ_p = 0 removes an odd-even shear mode of plastic flow
+    /// (`docs/validation.md`, "An odd-even shear mode").
+    pub smooth_threshold_plastic: f64,
     /// Use the renormalised velocity gradient G M⁻¹ (exact for linear fields).
     pub corrected_gradient: bool,
     /// Largest ‖C_i‖∞ of the gradient correction C_i = V_i M_i⁻ᵀ; beyond it C_i is blended
@@ -126,6 +131,7 @@ impl Default for SolverOptions {
             alpha_s: 0.5,
             muscl: true,
             smooth_threshold: 1.0,
+            smooth_threshold_plastic: 1.0,
             corrected_gradient: true,
             max_correction: 4.0,
             skin_fraction: 0.3,
@@ -188,6 +194,10 @@ impl SolverOptions {
                 self.smooth_threshold,
                 "must be finite and >= 0",
             );
+        }
+        let kp = self.smooth_threshold_plastic;
+        if !(kp.is_finite() && kp >= 0.0) {
+            return bad("smooth_threshold_plastic", kp, "must be finite and >= 0");
         }
         if !(self.max_correction.is_finite() && self.max_correction >= 1.0) {
             return bad("max_correction", self.max_correction, "must be >= 1");
