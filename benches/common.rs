@@ -117,3 +117,23 @@ pub fn boxes(x: &[[f64; 3]], h: &[f64]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
     let b = fvpm_core::Boxes::new(x, h);
     (b.lo, b.hi)
 }
+
+/// A general (non-scratch) case file loaded with `fvpm run --set`-style overrides and built
+/// into a run, for the examples that measure validation cases (`taylor_case`, `shear_case`):
+/// the run, the case's end time (s) and the file's name. `what` names the scene expected,
+/// for the error when the file is a scratch case.
+pub fn general_run(
+    file: &std::path::Path,
+    overrides: &[String],
+    what: &str,
+) -> Result<(fvpm_core::run::Run, f64, String), String> {
+    use fvpm_core::recipe::{self, ParsedCase};
+    let loaded = recipe::load_any(file, overrides).map_err(|e| e.to_string())?;
+    let name = loaded.file.display().to_string();
+    let case = match loaded.case {
+        ParsedCase::General(c, _) => c,
+        ParsedCase::Scratch(..) => return Err(format!("{name} is a scratch case, not {what}")),
+    };
+    let run = fvpm_core::run::Run::from_scene(&case, &name).map_err(|e| e.to_string())?;
+    Ok((run, case.end_time, name))
+}

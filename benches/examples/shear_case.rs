@@ -12,8 +12,6 @@
 
 use std::path::Path;
 
-use fvpm_core::recipe::{self, ParsedCase};
-use fvpm_core::run::Run;
 use fvpm_core::solver::Kind;
 
 fn fail(msg: String) -> ! {
@@ -33,14 +31,9 @@ fn main() {
     };
     let (a, b, n_exp) = (num(1), num(2), num(3));
     let overrides: Vec<String> = args[4..].to_vec();
-    let loaded =
-        recipe::load_any(Path::new(&args[0]), &overrides).unwrap_or_else(|e| fail(e.to_string()));
-    let file = loaded.file.display().to_string();
-    let case = match loaded.case {
-        ParsedCase::General(c, _) => c,
-        ParsedCase::Scratch(..) => fail(format!("{file} is a scratch case, not a shear slab")),
-    };
-    let mut run = Run::from_scene(&case, &file).unwrap_or_else(|e| fail(e.to_string()));
+    let (mut run, end, file) =
+        fvpm_benches::general_run(Path::new(&args[0]), &overrides, "a shear slab")
+            .unwrap_or_else(|e| fail(e));
     let p = &run.sim.particles;
     let x0 = p.x.clone();
     let n = p.len();
@@ -72,7 +65,6 @@ fn main() {
     );
     println!("gamma  own/gamma  tau/J2(own)  eps_p/(own/sqrt3)  tau/J2(gamma)  eps_p/(gamma/sqrt3)  books  steps");
     let mut next = 0.25;
-    let end = case.end_time;
     while run.sim.time < end {
         if let Err(e) = run.step() {
             println!("stopped at t = {:.3e} s: {e}", run.sim.time);

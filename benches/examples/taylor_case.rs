@@ -11,8 +11,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use fvpm_core::recipe::{self, ParsedCase};
-use fvpm_core::run::Run;
 use fvpm_core::taylor;
 
 fn main() {
@@ -29,28 +27,14 @@ fn main() {
         }
     };
     let overrides: Vec<String> = args[2..].to_vec();
-    let loaded = match recipe::load_any(Path::new(&args[0]), &overrides) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(2);
-        }
-    };
-    let file = loaded.file.display().to_string();
-    let case = match loaded.case {
-        ParsedCase::General(c, _) => c,
-        ParsedCase::Scratch(..) => {
-            eprintln!("{file} is a scratch case, not a Taylor bar");
-            std::process::exit(2);
-        }
-    };
-    let mut run = match Run::from_scene(&case, &file) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(2);
-        }
-    };
+    let (mut run, end_time, file) =
+        match fvpm_benches::general_run(Path::new(&args[0]), &overrides, "a Taylor bar") {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("{e}");
+                std::process::exit(2);
+            }
+        };
     let dx = run.scene.bodies[0].spacing.unwrap_or(f64::NAN);
     let wall: Vec<usize> = (0..run.sim.particles.len())
         .filter(|&i| run.sim.particles.x[i][2].abs() < 0.25 * dx)
@@ -58,7 +42,7 @@ fn main() {
     let rim = taylor::rim_offset(&run.sim.particles.x, &wall, r0);
     let x0 = run.sim.particles.x.clone();
     let start = Instant::now();
-    let failure = run.run_until(case.end_time).err();
+    let failure = run.run_until(end_time).err();
     let p = &run.sim.particles;
     let (length, radius, _) = taylor::bar_shape(&p.x, &p.active, &wall, dx, rim);
     // the wall layer's outermost radii, to tell a foot from one extruded particle
