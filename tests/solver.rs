@@ -648,6 +648,22 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
     assert!(e < 0.02, "energy balance error {e}");
 }
 
+/// The 8³ copper block of the limiter tests (S5′, S5″): with `plastic` it yields at a shear
+/// strain of ~2e-5 (A = 1 MPa, no hardening), i.e. in the first steps; otherwise never.
+fn shear_block(dx: f64, plastic: bool) -> (Vec<[f64; 3]>, Setup) {
+    let x = lattice(8, 8, 8, dx);
+    let mut m = Material::copper_seed();
+    m.damage = None;
+    if plastic {
+        m.strength.a = 1e6;
+        m.strength.b = 0.0;
+    } else {
+        m.strength.a = 1e12;
+    }
+    let s = setup(x.clone(), dx, m);
+    (x, s)
+}
+
 #[test]
 fn plastic_pairs_threshold_damps_an_odd_even_shear_and_leaves_elastic_runs_alone() {
     // S5′ (`docs/theory.md` §2): a shear v_x = γ̇z with every other layer offset by ±w is
@@ -661,16 +677,7 @@ fn plastic_pairs_threshold_damps_an_odd_even_shear_and_leaves_elastic_runs_alone
     let gdot = 2e4;
     let w_mode = 0.25 * gdot * dx;
     let run = |kp: f64, plastic: bool, w: f64| {
-        let x = lattice(8, 8, 8, dx);
-        let mut m = Material::copper_seed();
-        m.damage = None;
-        if plastic {
-            m.strength.a = 1e6; // yields at a shear strain of ~2e-5, in the first steps
-            m.strength.b = 0.0;
-        } else {
-            m.strength.a = 1e12;
-        }
-        let mut s = setup(x.clone(), dx, m);
+        let (x, mut s) = shear_block(dx, plastic);
         s.v = (0..x.len())
             .map(|i| {
                 let sgn = if (i / 64) % 2 == 0 { 1.0 } else { -1.0 };
@@ -700,5 +707,71 @@ fn plastic_pairs_threshold_damps_an_odd_even_shear_and_leaves_elastic_runs_alone
     );
     let (_, e1) = run(1.0, false, w_mode);
     let (_, e0) = run(0.0, false, w_mode);
+    assert_eq!(e1.particles, e0.particles);
+}
+
+#[test]
+fn curvature_threshold_admits_a_smooth_wave_and_still_damps_the_odd_even_mode() {
+    // S5″ (`docs/theory.md` §2): a plastic pair's threshold κ_p|p| + κ_q|q|, with
+    // q = ½(L_j − L_i)(x_j − x_i) the change of the gradients across the pair. Two shear
+    // fields v_x(z) on the same block, both yielding in the first step:
+    // - the odd-even mode of the test above, riding on a uniform shear: the central
+    //   gradients read the same γ̇ in every inner layer, so q = 0 there and κ_q admits
+    //   nothing: it must dissipate at least half of what κ_p = 0 alone does;
+    // - a smooth shear wave v_x = U sin(kz + π/8) at eight particles per wavelength
+    //   (kΔz = π/4). Between two layers whose midpoint has the phase φ the residual is
+    //   tan(kΔz/2)|cot φ| |q| = 0.41 |cot φ| |q| (`docs/theory.md` §2), and the phases
+    //   are π/8 + mπ/4, so the residual is at most |q| at every inner pair (equal at
+    //   φ = π/8): κ_q = 1 admits it, and must dissipate at most 0.7 of what κ_p = 0 alone
+    //   does (the free faces' pairs are not of this form).
+    // An elastic run never uses κ_q: the same bits.
+    let dx = 1e-4;
+    let gdot = 2e4;
+    let w_mode = 0.25 * gdot * dx;
+    let u_wave = 2.0;
+    let run = |kq: f64, plastic: bool, wave: bool| {
+        let (x, mut s) = shear_block(dx, plastic);
+        s.v = (0..x.len())
+            .map(|i| {
+                if wave {
+                    let k = 0.25 * std::f64::consts::PI / dx;
+                    [
+                        u_wave * (k * x[i][2] + 0.125 * std::f64::consts::PI).sin(),
+                        0.0,
+                        0.0,
+                    ]
+                } else {
+                    let sgn = if (i / 64) % 2 == 0 { 1.0 } else { -1.0 };
+                    [gdot * (x[i][2] - 4.0 * dx) + sgn * w_mode, 0.0, 0.0]
+                }
+            })
+            .collect();
+        s.options.smooth_threshold_plastic = 0.0;
+        s.options.smooth_threshold_curvature = kq;
+        let mut sim = Simulation::new(s).unwrap();
+        for _ in 0..10 {
+            sim.step().unwrap();
+        }
+        (sim.energies.dissipated, sim)
+    };
+    let (mode0, _) = run(0.0, true, false);
+    let (mode1, _) = run(1.0, true, false);
+    let (wave0, _) = run(0.0, true, true);
+    let (wave1, _) = run(1.0, true, true);
+    println!(
+        "dissipated in 10 steps with κ_q = 1 over κ_q = 0: odd-even mode {:.3}, smooth wave {:.3}",
+        mode1 / mode0,
+        wave1 / wave0
+    );
+    assert!(
+        mode1 >= 0.5 * mode0,
+        "mode: κ_q = 1 {mode1}, κ_q = 0 {mode0}"
+    );
+    assert!(
+        wave1 <= 0.7 * wave0,
+        "wave: κ_q = 1 {wave1}, κ_q = 0 {wave0}"
+    );
+    let (_, e1) = run(1.0, false, true);
+    let (_, e0) = run(0.0, false, true);
     assert_eq!(e1.particles, e0.particles);
 }

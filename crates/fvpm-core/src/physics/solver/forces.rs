@@ -291,13 +291,26 @@ impl Simulation {
                     0.5 * (ri[2] + rj[2]),
                 ];
                 // S5′: a pair in plastic flow dissipates its residual beyond κ_p|pred|
-                let kappa = if p.eps_dot_p[i] > 0.0 || p.eps_dot_p[sj] > 0.0 {
+                let plastic = p.eps_dot_p[i] > 0.0 || p.eps_dot_p[sj] > 0.0;
+                let kappa = if plastic {
                     opts.smooth_threshold_plastic
                 } else {
                     opts.smooth_threshold
                 };
+                // S5″: a plastic pair also admits κ_q |½(L_j − L_i)(x_j − x_i)|
+                let allowed = if plastic && opts.smooth_threshold_curvature > 0.0 {
+                    let q = [
+                        0.5 * (rj[0] - ri[0]),
+                        0.5 * (rj[1] - ri[1]),
+                        0.5 * (rj[2] - ri[2]),
+                    ];
+                    kappa * dot(pred, pred).sqrt()
+                        + opts.smooth_threshold_curvature * dot(q, q).sqrt()
+                } else {
+                    kappa * dot(pred, pred).sqrt()
+                };
                 let phi = if d2 > 0.0 && rd > 0.0 {
-                    let excess = dot(rec, rec).sqrt() - kappa * dot(pred, pred).sqrt();
+                    let excess = dot(rec, rec).sqrt() - allowed;
                     (excess / d2.sqrt()).clamp(0.0, (rd / d2).min(1.0))
                 } else {
                     0.0

@@ -28,6 +28,10 @@ pub struct SolverOptions {
     /// single threshold; κ_p = 0 removes an odd-even shear mode of plastic flow
     /// (`docs/validation.md`, "An odd-even shear mode").
     pub smooth_threshold_plastic: f64,
+    /// κ_q: a plastic pair's threshold also admits κ_q times the change of the gradients
+    /// across the pair, |½(L_j − L_i)(x_j − x_i)| (S5″, `docs/theory.md` §2): a smooth
+    /// field's residual is a small fraction of it, an odd-even mode's is not. 0: off.
+    pub smooth_threshold_curvature: f64,
     /// Use the renormalised velocity gradient G M⁻¹ (exact for linear fields).
     pub corrected_gradient: bool,
     /// Largest ‖C_i‖∞ of the gradient correction C_i = V_i M_i⁻ᵀ; beyond it C_i is blended
@@ -132,6 +136,7 @@ impl Default for SolverOptions {
             muscl: true,
             smooth_threshold: 1.0,
             smooth_threshold_plastic: 1.0,
+            smooth_threshold_curvature: 0.0,
             corrected_gradient: true,
             max_correction: 4.0,
             skin_fraction: 0.3,
@@ -198,6 +203,10 @@ impl SolverOptions {
         let kp = self.smooth_threshold_plastic;
         if !(kp.is_finite() && kp >= 0.0) {
             return bad("smooth_threshold_plastic", kp, "must be finite and >= 0");
+        }
+        let kq = self.smooth_threshold_curvature;
+        if !(kq.is_finite() && kq >= 0.0) {
+            return bad("smooth_threshold_curvature", kq, "must be finite and >= 0");
         }
         if !(self.max_correction.is_finite() && self.max_correction >= 1.0) {
             return bad("max_correction", self.max_correction, "must be >= 1");
