@@ -80,6 +80,9 @@ pub struct SolverOptions {
     /// largest of the three (it sets the reach of the symmetry-plane images and the
     /// contact's surface point). Off by default.
     pub h_per_axis: bool,
+    /// With `h_per_axis`: scale the three half-widths by (det F/Π_a ℓ_a)^(1/3), so the box
+    /// keeps the cell's volume ratio under shear (H1″, `docs/theory.md` §2). Off by default.
+    pub h_keeps_cell_volume: bool,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
     /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
@@ -149,6 +152,7 @@ impl Default for SolverOptions {
             h_tiebreak: 1e-3,
             h_follows_stretch: false,
             h_per_axis: false,
+            h_keeps_cell_volume: false,
             material_volume: true,
             contact_surface: ContactSurface::Material,
             balanced_contact: true,
@@ -226,6 +230,9 @@ impl SolverOptions {
         }
         if self.h_per_axis && !self.h_follows_stretch {
             return bad("h_per_axis", 1.0, "needs h_follows_stretch = true");
+        }
+        if self.h_keeps_cell_volume && !self.h_per_axis {
+            return bad("h_keeps_cell_volume", 1.0, "needs h_per_axis = true");
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");

@@ -10,10 +10,29 @@ use crate::physics::material::Mat3;
 /// H1′: per-axis half-widths h_a = h⁰·√((F Fᵀ)_aa), the length of row a of F times h⁰
 /// (the half-extent along axis a of the image of the material cube's face normals; for a
 /// stretch F = diag(λ) it is h⁰λ_a, for a rotation h⁰). A non-finite or zero result keeps
-/// h⁰ on that axis.
-pub(super) fn axis_half_widths(h0: f64, f: &Mat3) -> [f64; 3] {
+/// h⁰ on that axis. With `keep_volume` (H1″) the three are scaled by (det F/Π_b ℓ_b)^(1/3),
+/// so that h_x h_y h_z = h⁰³ det F: by Hadamard's inequality Π_b ℓ_b ≥ det F, with equality
+/// only when the rows of F are orthogonal (a stretch along the axes, left as H1′ has it),
+/// and under a shear γ the H1′ box outgrows the cell by √(1 + γ²).
+pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool) -> [f64; 3] {
+    let rows: [f64; 3] =
+        std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt());
+    let scale = if keep_volume {
+        let det = f[0][0] * (f[1][1] * f[2][2] - f[1][2] * f[2][1])
+            - f[0][1] * (f[1][0] * f[2][2] - f[1][2] * f[2][0])
+            + f[0][2] * (f[1][0] * f[2][1] - f[1][1] * f[2][0]);
+        let prod = rows[0] * rows[1] * rows[2];
+        let k = (det / prod).cbrt();
+        if det > 0.0 && k.is_finite() {
+            k
+        } else {
+            1.0
+        }
+    } else {
+        1.0
+    };
     std::array::from_fn(|a| {
-        let s = (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt();
+        let s = rows[a] * scale;
         if s.is_finite() && s > 0.0 {
             h0 * s
         } else {
@@ -89,6 +108,7 @@ impl Simulation {
         let p = &mut self.particles;
         let h0 = &self.h0;
         let per_axis = self.options.h_per_axis;
+        let keep_volume = self.options.h_keeps_cell_volume;
         let (active, kind) = (&p.active, &p.kind);
         self.deformation
             .par_iter()
@@ -103,7 +123,7 @@ impl Simulation {
                 });
                 let stretch = if per_axis {
                     // H1′: the scalar reports the largest axis half-width
-                    let s3 = axis_half_widths(1.0, f);
+                    let s3 = axis_half_widths(1.0, f, keep_volume);
                     s3[0].max(s3[1]).max(s3[2])
                 } else {
                     largest_eigenvalue_sym3(&c).max(0.0).sqrt()
@@ -138,6 +158,33 @@ mod tests {
         let rt: Mat3 = std::array::from_fn(|a| std::array::from_fn(|b| r[b][a]));
         let m = mat_mul(&mat_mul(&r, &lam), &rt);
         assert!((largest_eigenvalue_sym3(&m) - 4.0).abs() < 1e-13);
+    }
+
+    #[test]
+    fn cell_volume_boxes_keep_det_f_and_leave_axis_stretches_alone() {
+        // H1″: the box's volume 8 h_x h_y h_z is 8 h⁰³ det F for any F, and a stretch along
+        // the axes gives H1′'s h⁰λ_a. References: det F in closed form; H1′'s product for
+        // a shear γ = 3 is √10 h⁰³ (Hadamard's bound, attained by neither).
+        let h0 = 0.75e-4;
+        let vol = |h: [f64; 3]| h[0] * h[1] * h[2] / (h0 * h0 * h0);
+        let diag = [[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.5]];
+        let a = axis_half_widths(h0, &diag, true);
+        let b = axis_half_widths(h0, &diag, false);
+        for k in 0..3 {
+            assert!(
+                (a[k] - b[k]).abs() <= 1e-14 * h0,
+                "axis {k}: {} vs {}",
+                a[k],
+                b[k]
+            );
+        }
+        let shear = [[1.0, 3.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        assert!((vol(axis_half_widths(h0, &shear, true)) - 1.0).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &shear, false)) - 10f64.sqrt()).abs() < 1e-12);
+        // a stretch of 2 along the x–y diagonal: det F = 2, rows of length √2.5, √2.5, 1
+        let diagonal = [[1.5, 0.5, 0.0], [0.5, 1.5, 0.0], [0.0, 0.0, 1.0]];
+        assert!((vol(axis_half_widths(h0, &diagonal, true)) - 2.0).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &diagonal, false)) - 2.5).abs() < 1e-12);
     }
 
     #[test]
