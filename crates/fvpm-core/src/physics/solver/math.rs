@@ -25,6 +25,13 @@ pub(super) fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
 }
 
 /// Inverse of a 3×3 matrix and a reciprocal condition estimate (Frobenius norms).
+/// det m by cofactors of the first row (the same sum `invert3` forms).
+pub(super) fn det3(m: &Mat3) -> f64 {
+    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        + m[0][1] * (m[1][2] * m[2][0] - m[1][0] * m[2][2])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+}
+
 pub(super) fn invert3(m: &Mat3) -> Option<(Mat3, f64)> {
     let c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
     let c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];

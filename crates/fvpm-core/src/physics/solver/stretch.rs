@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::math::{invert3, mat_mul, IDENTITY};
+use super::math::{det3, invert3, mat_mul, IDENTITY};
 use super::{Kind, Simulation};
 use crate::physics::material::Mat3;
 
@@ -18,9 +18,7 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool) -> [f64; 3]
     let rows: [f64; 3] =
         std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt());
     let scale = if keep_volume {
-        let det = f[0][0] * (f[1][1] * f[2][2] - f[1][2] * f[2][1])
-            - f[0][1] * (f[1][0] * f[2][2] - f[1][2] * f[2][0])
-            + f[0][2] * (f[1][0] * f[2][1] - f[1][1] * f[2][0]);
+        let det = det3(f);
         let prod = rows[0] * rows[1] * rows[2];
         let k = (det / prod).cbrt();
         if det > 0.0 && k.is_finite() {
