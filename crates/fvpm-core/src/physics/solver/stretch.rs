@@ -223,7 +223,10 @@ mod tests {
                 materials: vec![m],
                 x: x.clone(),
                 options: SolverOptions {
+                    // the cube H1 (h0·λ_max), whatever the per-axis defaults
                     h_follows_stretch: on,
+                    h_per_axis: false,
+                    h_keeps_cell_volume: false,
                     h_tiebreak: 0.0,
                     ..Default::default()
                 },
