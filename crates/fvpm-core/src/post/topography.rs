@@ -13,7 +13,8 @@ pub struct Window {
     /// x range of the grid (m).
     pub x0: f64,
     pub x1: f64,
-    /// The grid spans y in [y_centre − half_width, y_centre + half_width] (m).
+    /// The grid spans y in [y_centre − half_width, y_centre + half_width] (m), narrowed to a
+    /// whole number of grid steps each side of y_centre.
     pub half_width: f64,
     /// The middle of the grid's y range (m): 0 for a scratch recipe, whose path is y = 0.
     #[serde(default)]
@@ -33,9 +34,15 @@ pub fn topography(sim: &Simulation, w: &Window) -> Topography {
     // the half model's mirror plane y = y0
     let mirror_y = sim.planes.iter().find(|p| p.axis == 1).map(|p| p.position);
     let res = w.resolution;
-    let (x0, x1, half_w, yc) = (w.x0, w.x1, w.half_width, w.y_centre);
+    let (x0, x1, yc) = (w.x0, w.x1, w.y_centre);
     let nx = ((x1 - x0) / res).ceil() as usize + 1;
-    let ny = (2.0 * half_w / res).ceil() as usize + 1;
+    // a grid symmetric about the scratch plane y = yc, with a row on it, so that the
+    // profile's ±y samples mirror each other and the groove's bottom is sampled; it spans
+    // the whole grid steps inside ±half_width (before session 17 it ran from −half_width
+    // by whole steps, and ended off the mirror point of its start)
+    let ky = (w.half_width / res + 1e-9).floor().max(1.0) as usize;
+    let ny = 2 * ky + 1;
+    let half_w = ky as f64 * res;
     let p = &sim.particles;
     let zmin = w.z_min;
     let ell_of = |i: usize| (p.mass[i] / p.rho[i]).cbrt();
@@ -321,4 +328,80 @@ pub fn section_csv(across: &str, p: &[(f64, f64)]) -> String {
         s.push_str(&format!("{y:.6e},{z:.6e}\n"));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::material::Material;
+    use crate::physics::solver::{Kind, Setup};
+
+    /// The profile's grid is symmetric about the scratch plane, with a sample on it, when
+    /// the grid step does not divide the window's width (13.5 µm into ±100 µm), so that
+    /// a block symmetric about y = 0 reads a symmetric profile: the heights at ±y agree to
+    /// round-off. Reference: the block's mirror symmetry.
+    #[test]
+    fn the_profile_grid_is_symmetric_about_the_scratch_plane() {
+        let dx = 20e-6;
+        let mut x = Vec::new();
+        for k in 0..3 {
+            for j in 0..14 {
+                for i in 0..6 {
+                    x.push([
+                        (i as f64 - 2.5) * dx,
+                        (j as f64 - 6.5) * dx,
+                        -(k as f64 + 0.5) * dx,
+                    ]);
+                }
+            }
+        }
+        let n = x.len();
+        let setup = Setup {
+            h: vec![0.75 * dx; n],
+            v: vec![[0.0; 3]; n],
+            material: vec![0; n],
+            kind: vec![Kind::Free; n],
+            materials: vec![Material::copper_seed()],
+            cell_volume: vec![dx * dx * dx; n],
+            x,
+            ..Default::default()
+        };
+        let mut sim = Simulation::new(setup).unwrap();
+        // a mirror-symmetric bump, so that the profile is not flat
+        for i in 0..n {
+            let y = sim.particles.x[i][1];
+            sim.particles.x[i][2] += 2e-6 * (y / (7.0 * dx)).powi(2);
+        }
+        let w = Window {
+            resolution: 13.5e-6,
+            x0: -dx,
+            x1: dx,
+            half_width: 100e-6,
+            y_centre: 0.0,
+            z_min: -4.0 * dx,
+            surface_z: 0.0,
+            finest_spacing: dx,
+        };
+        let prof = topography(&sim, &w).profile_at(0.0);
+        let m = prof.len();
+        assert_eq!(m % 2, 1, "{m} samples: none on the plane");
+        assert!(
+            prof[m / 2].0.abs() < 1e-15,
+            "middle sample at {}",
+            prof[m / 2].0
+        );
+        assert!(prof[0].0 >= -100e-6 && prof[m - 1].0 <= 100e-6);
+        for k in 0..m / 2 {
+            let (a, b) = (prof[k], prof[m - 1 - k]);
+            assert!((a.0 + b.0).abs() < 1e-15, "y {} and {}", a.0, b.0);
+            assert!(
+                (a.1 - b.1).abs() < 1e-12,
+                "z({:e}) = {:e} against z({:e}) = {:e}",
+                a.0,
+                a.1,
+                b.0,
+                b.1
+            );
+        }
+    }
 }
