@@ -411,6 +411,9 @@ fn check(loaded: &LoadedAny) -> Result<i32> {
             if let Some(line) = resolution_line(&run) {
                 println!("resolution      {line}");
             }
+            if let Some(line) = speed_line(&run) {
+                println!("warning         {line}");
+            }
         }
         None => {
             println!("case            {} (general scene)", loaded.file.display());
@@ -639,6 +642,20 @@ fn resolution_line(run: &Run) -> Option<String> {
     ))
 }
 
+/// A warning for a scratch recipe faster than the seed's 100 m/s at a Courant number above
+/// 0.5 (None otherwise): at 400 m/s and CFL 1 the energy books close to 6 %, at 0.5 to 2 %
+/// (docs/validation.md, "Off the seed").
+fn speed_line(run: &Run) -> Option<String> {
+    let sc = run.scratch.as_ref()?;
+    let v = sc.indenter.slide_speed.max(sc.indenter.descent_speed);
+    let cfl = run.sim.options.cfl;
+    (v > 100.0 && cfl > 0.5).then(|| {
+        format!(
+            "the indenter moves at {v:.0} m/s with solver.cfl = {cfl}: above 100 m/s the energy books close less well at CFL > 0.5 (6 % at 400 m/s and CFL 1, 2 % at 0.5; docs/validation.md, \"Off the seed\"), consider --set solver.cfl=0.5"
+        )
+    })
+}
+
 /// The line that reports a run's results.
 fn results_line(run: &Run, s: &fvpm_core::run::Summary) -> String {
     if let Some(sc) = &s.scratch {
@@ -745,6 +762,9 @@ fn drive(
         );
         if let Some(line) = resolution_line(&run) {
             eprintln!("fvpm: {line}");
+        }
+        if let Some(line) = speed_line(&run) {
+            eprintln!("fvpm: warning: {line}");
         }
     }
     let mut progress = Progress::new(common.quiet || !writer, time0, end);

@@ -576,3 +576,28 @@ fn a_checkpoint_with_a_plane_tool_and_ramped_groups_resumes_bit_identically() {
         "normal loads on the plane {loads}"
     );
 }
+
+#[test]
+fn check_warns_of_a_fast_scratch_at_a_large_courant_number() {
+    // the seed's 100 m/s at the case file's CFL 1 is quiet; 400 m/s at CFL 1 warns and names
+    // the option; at CFL 0.5 it is quiet again (docs/validation.md, "Off the seed")
+    let check = |sets: &[&str]| -> String {
+        let mut c = Command::new(FVPM);
+        c.arg("check").arg(case_file());
+        for s in sets {
+            c.arg("--set").arg(s);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let seed = check(&[]);
+    assert!(!seed.contains("warning"), "{seed}");
+    let fast = check(&["indenter.slide_speed=400"]);
+    assert!(
+        fast.contains("warning") && fast.contains("400 m/s") && fast.contains("solver.cfl=0.5"),
+        "{fast}"
+    );
+    let fast_small_step = check(&["indenter.slide_speed=400", "solver.cfl=0.5"]);
+    assert!(!fast_small_step.contains("warning"), "{fast_small_step}");
+}
