@@ -14,7 +14,7 @@ pub struct Window {
     pub x0: f64,
     pub x1: f64,
     /// The grid spans y in [y_centre − half_width, y_centre + half_width] (m), narrowed to a
-    /// whole number of grid steps each side of y_centre.
+    /// whole number of grid steps each side of y_centre (at least one).
     pub half_width: f64,
     /// The middle of the grid's y range (m): 0 for a scratch recipe, whose path is y = 0.
     #[serde(default)]
@@ -37,9 +37,8 @@ pub fn topography(sim: &Simulation, w: &Window) -> Topography {
     let (x0, x1, yc) = (w.x0, w.x1, w.y_centre);
     let nx = ((x1 - x0) / res).ceil() as usize + 1;
     // a grid symmetric about the scratch plane y = yc, with a row on it, so that the
-    // profile's ±y samples mirror each other and the groove's bottom is sampled; it spans
-    // the whole grid steps inside ±half_width (before session 17 it ran from −half_width
-    // by whole steps, and ended off the mirror point of its start)
+    // profile's ±y samples mirror each other and the groove's bottom is sampled: the whole
+    // grid steps inside ±half_width, and at least one each side
     let ky = (w.half_width / res + 1e-9).floor().max(1.0) as usize;
     let ny = 2 * ky + 1;
     let half_w = ky as f64 * res;
