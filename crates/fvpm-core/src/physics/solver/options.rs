@@ -83,6 +83,11 @@ pub struct SolverOptions {
     /// With `h_per_axis`: scale the three half-widths by (det F/Π_a ℓ_a)^(1/3), so the box
     /// keeps the cell's volume ratio under shear (H1″, `docs/theory.md` §2). Off by default.
     pub h_keeps_cell_volume: bool,
+    /// With `h_per_axis`: take the axis half-widths from the reduced basis of the deformed
+    /// lattice, F U with U unimodular, instead of from F (H1‴, `docs/theory.md` §2). A
+    /// lattice sheared by a whole number of spacings is the lattice it was, and its boxes
+    /// stay the cubes they were; F's rows grow without bound under shear. Off by default.
+    pub h_reduced_lattice: bool,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
     /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
@@ -153,6 +158,7 @@ impl Default for SolverOptions {
             h_follows_stretch: false,
             h_per_axis: false,
             h_keeps_cell_volume: false,
+            h_reduced_lattice: false,
             material_volume: true,
             contact_surface: ContactSurface::Material,
             balanced_contact: true,
@@ -233,6 +239,9 @@ impl SolverOptions {
         }
         if self.h_keeps_cell_volume && !self.h_per_axis {
             return bad("h_keeps_cell_volume", 1.0, "needs h_per_axis = true");
+        }
+        if self.h_reduced_lattice && !self.h_per_axis {
+            return bad("h_reduced_lattice", 1.0, "needs h_per_axis = true");
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");

@@ -239,10 +239,11 @@ impl Simulation {
             g.h3.resize(m, [0.0; 3]);
             let (h0, f) = (&self.h0, &self.deformation);
             let keep = self.options.h_keeps_cell_volume;
+            let reduced = self.options.h_reduced_lattice;
             g.h3[..n]
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(i, h3)| *h3 = axis_half_widths(h0[i], &f[i], keep));
+                .for_each(|(i, h3)| *h3 = axis_half_widths(h0[i], &f[i], keep, reduced));
             let (head, tail) = g.h3.split_at_mut(n);
             tail.par_iter_mut()
                 .zip(src.par_iter())

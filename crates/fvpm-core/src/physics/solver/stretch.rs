@@ -14,7 +14,17 @@ use crate::physics::material::Mat3;
 /// so that h_x h_y h_z = h⁰³ det F: by Hadamard's inequality Π_b ℓ_b ≥ det F, with equality
 /// only when the rows of F are orthogonal (a stretch along the axes, left as H1′ has it),
 /// and under a shear γ the H1′ box outgrows the cell by √(1 + γ²).
-pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool) -> [f64; 3] {
+///
+/// With `reduced` (H1‴) the rows are those of the deformed lattice's reduced basis
+/// F U ([`reduced_lattice`]) instead of F's.
+pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool, reduced: bool) -> [f64; 3] {
+    let lattice;
+    let f = if reduced {
+        lattice = reduced_lattice(f);
+        &lattice
+    } else {
+        f
+    };
     let rows: [f64; 3] =
         std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt());
     let scale = if keep_volume {
@@ -37,6 +47,36 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool) -> [f64; 3]
             h0
         }
     })
+}
+
+/// The deformed lattice's reduced basis: F's columns (the images of the lattice vectors)
+/// pairwise size-reduced, c_j ← c_j − round(c_j·c_i/|c_i|²) c_i for |c_j·c_i| > ½|c_i|²,
+/// shortest first, until none changes. F U with U unimodular spans the same lattice.
+pub(super) fn reduced_lattice(f: &Mat3) -> Mat3 {
+    let mut c: [[f64; 3]; 3] = std::array::from_fn(|b| std::array::from_fn(|a| f[a][b]));
+    let dot = |p: &[f64; 3], q: &[f64; 3]| p[0] * q[0] + p[1] * q[1] + p[2] * q[2];
+    for _ in 0..64 {
+        c.sort_by(|p, q| dot(p, p).total_cmp(&dot(q, q)));
+        let mut changed = false;
+        for j in 1..3 {
+            for i in 0..j {
+                let n = dot(&c[i], &c[i]);
+                let mu = dot(&c[j], &c[i]) / n;
+                if n > 0.0 && mu.is_finite() && mu.abs() > 0.5 + 1e-12 {
+                    let q = mu.round();
+                    let ci = c[i];
+                    for a in 0..3 {
+                        c[j][a] -= q * ci[a];
+                    }
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    std::array::from_fn(|a| std::array::from_fn(|b| c[b][a]))
 }
 
 /// Largest eigenvalue of a symmetric 3×3 matrix, by the trigonometric solution of the
@@ -107,6 +147,7 @@ impl Simulation {
         let h0 = &self.h0;
         let per_axis = self.options.h_per_axis;
         let keep_volume = self.options.h_keeps_cell_volume;
+        let reduced = self.options.h_reduced_lattice;
         let (active, kind) = (&p.active, &p.kind);
         self.deformation
             .par_iter()
@@ -121,7 +162,7 @@ impl Simulation {
                 });
                 let stretch = if per_axis {
                     // H1′: the scalar reports the largest axis half-width
-                    let s3 = axis_half_widths(1.0, f, keep_volume);
+                    let s3 = axis_half_widths(1.0, f, keep_volume, reduced);
                     s3[0].max(s3[1]).max(s3[2])
                 } else {
                     largest_eigenvalue_sym3(&c).max(0.0).sqrt()
@@ -166,8 +207,8 @@ mod tests {
         let h0 = 0.75e-4;
         let vol = |h: [f64; 3]| h[0] * h[1] * h[2] / (h0 * h0 * h0);
         let diag = [[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.5]];
-        let a = axis_half_widths(h0, &diag, true);
-        let b = axis_half_widths(h0, &diag, false);
+        let a = axis_half_widths(h0, &diag, true, false);
+        let b = axis_half_widths(h0, &diag, false, false);
         for k in 0..3 {
             assert!(
                 (a[k] - b[k]).abs() <= 1e-14 * h0,
@@ -177,12 +218,12 @@ mod tests {
             );
         }
         let shear = [[1.0, 3.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        assert!((vol(axis_half_widths(h0, &shear, true)) - 1.0).abs() < 1e-12);
-        assert!((vol(axis_half_widths(h0, &shear, false)) - 10f64.sqrt()).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &shear, true, false)) - 1.0).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &shear, false, false)) - 10f64.sqrt()).abs() < 1e-12);
         // a stretch of 2 along the x–y diagonal: det F = 2, rows of length √2.5, √2.5, 1
         let diagonal = [[1.5, 0.5, 0.0], [0.5, 1.5, 0.0], [0.0, 0.0, 1.0]];
-        assert!((vol(axis_half_widths(h0, &diagonal, true)) - 2.0).abs() < 1e-12);
-        assert!((vol(axis_half_widths(h0, &diagonal, false)) - 2.5).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &diagonal, true, false)) - 2.0).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &diagonal, false, false)) - 2.5).abs() < 1e-12);
     }
 
     #[test]
@@ -227,6 +268,7 @@ mod tests {
                     h_follows_stretch: on,
                     h_per_axis: false,
                     h_keeps_cell_volume: false,
+                    h_reduced_lattice: false,
                     h_tiebreak: 0.0,
                     ..Default::default()
                 },
