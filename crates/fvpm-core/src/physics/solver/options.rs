@@ -88,6 +88,12 @@ pub struct SolverOptions {
     /// lattice sheared by a whole number of spacings is the lattice it was, and its boxes
     /// stay the cubes they were; F's rows grow without bound under shear. Off by default.
     pub h_reduced_lattice: bool,
+    /// With `h_per_axis`: no axis half-width leaves [h⁰/s, s h⁰] (0: no bound). F keeps the
+    /// whole history of the flow, and past a stretch of a few the particles near i are no
+    /// longer the affine image of its first neighbours: at ε_p ≈ 4 under the seed's tool
+    /// F gave an axis 5.7 h⁰ and the run blew up (`docs/validation.md`, session 18).
+    /// Default 3: the Taylor foot's largest lateral stretch is about 2.2.
+    pub h_max_stretch: f64,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
     /// Σ_i v_i·f_i = −Σ_i W_i σ_i : L_i, the same volume the EOS and the energy books use.
@@ -159,6 +165,7 @@ impl Default for SolverOptions {
             h_per_axis: false,
             h_keeps_cell_volume: false,
             h_reduced_lattice: false,
+            h_max_stretch: 3.0,
             material_volume: true,
             contact_surface: ContactSurface::Material,
             balanced_contact: true,
@@ -243,9 +250,46 @@ impl SolverOptions {
         if self.h_reduced_lattice && !self.h_per_axis {
             return bad("h_reduced_lattice", 1.0, "needs h_per_axis = true");
         }
+        if !(self.h_max_stretch.is_finite()
+            && (self.h_max_stretch == 0.0 || self.h_max_stretch >= 1.0))
+        {
+            return bad(
+                "h_max_stretch",
+                self.h_max_stretch,
+                "must be 0 (no bound) or at least 1",
+            );
+        }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return bad("gravity", f64::NAN, "components must be finite");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stretch_bound_below_one_is_named() {
+        // h_max_stretch: 0 (no bound) and any s ≥ 1 pass; s < 1 would make the interval
+        // [h⁰/s, s h⁰] empty, and a NaN is no bound at all
+        for ok in [0.0, 1.0, 3.0] {
+            let o = SolverOptions {
+                h_max_stretch: ok,
+                ..Default::default()
+            };
+            assert!(o.validate().is_ok(), "{ok}");
+        }
+        for bad in [0.5, -1.0, f64::NAN, f64::INFINITY] {
+            let o = SolverOptions {
+                h_max_stretch: bad,
+                ..Default::default()
+            };
+            match o.validate() {
+                Err(SolverError::BadOption { key, .. }) => assert_eq!(key, "h_max_stretch"),
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
     }
 }

@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::stretch::axis_half_widths;
+use super::stretch::{axis_half_widths, BoxRule};
 use super::{Kind, Simulation, SolverError};
 use crate::geometry::neighbours::{self, Neighbours};
 use crate::physics::material::Mat3;
@@ -238,12 +238,11 @@ impl Simulation {
             // H1′: the real particles' axis half-widths from F; a reflection keeps them
             g.h3.resize(m, [0.0; 3]);
             let (h0, f) = (&self.h0, &self.deformation);
-            let keep = self.options.h_keeps_cell_volume;
-            let reduced = self.options.h_reduced_lattice;
+            let rule = BoxRule::of(&self.options);
             g.h3[..n]
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(i, h3)| *h3 = axis_half_widths(h0[i], &f[i], keep, reduced));
+                .for_each(|(i, h3)| *h3 = axis_half_widths(h0[i], &f[i], rule));
             let (head, tail) = g.h3.split_at_mut(n);
             tail.par_iter_mut()
                 .zip(src.par_iter())

@@ -15,9 +15,15 @@ use crate::physics::material::Mat3;
 /// only when the rows of F are orthogonal (a stretch along the axes, left as H1′ has it),
 /// and under a shear γ the H1′ box outgrows the cell by √(1 + γ²).
 ///
-/// With `reduced` (H1‴) the rows are those of the deformed lattice's reduced basis
-/// F U ([`reduced_lattice`]) instead of F's.
-pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool, reduced: bool) -> [f64; 3] {
+/// With `rule.reduced` (H1‴) the rows are those of the deformed lattice's reduced basis
+/// F U ([`reduced_lattice`]) instead of F's. With `rule.max_stretch` = s > 0 each axis
+/// stays within [h⁰/s, s h⁰] (H1‴'s bound).
+pub(super) fn axis_half_widths(h0: f64, f: &Mat3, rule: BoxRule) -> [f64; 3] {
+    let BoxRule {
+        keep_volume,
+        reduced,
+        max_stretch,
+    } = rule;
     let lattice;
     let f = if reduced {
         lattice = reduced_lattice(f);
@@ -40,13 +46,35 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, keep_volume: bool, reduced: bo
         1.0
     };
     std::array::from_fn(|a| {
-        let s = rows[a] * scale;
+        let mut s = rows[a] * scale;
+        if max_stretch > 0.0 {
+            s = s.clamp(1.0 / max_stretch, max_stretch);
+        }
         if s.is_finite() && s > 0.0 {
             h0 * s
         } else {
             h0
         }
     })
+}
+
+/// How [`axis_half_widths`] reads F: H1″'s volume scaling, H1‴'s reduced lattice and the
+/// bound on the stretch of an axis (0: none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct BoxRule {
+    pub keep_volume: bool,
+    pub reduced: bool,
+    pub max_stretch: f64,
+}
+
+impl BoxRule {
+    pub(super) fn of(o: &super::SolverOptions) -> Self {
+        BoxRule {
+            keep_volume: o.h_keeps_cell_volume,
+            reduced: o.h_reduced_lattice,
+            max_stretch: o.h_max_stretch,
+        }
+    }
 }
 
 /// The deformed lattice's reduced basis: F's columns (the images of the lattice vectors)
@@ -146,8 +174,7 @@ impl Simulation {
         let p = &mut self.particles;
         let h0 = &self.h0;
         let per_axis = self.options.h_per_axis;
-        let keep_volume = self.options.h_keeps_cell_volume;
-        let reduced = self.options.h_reduced_lattice;
+        let rule = BoxRule::of(&self.options);
         let (active, kind) = (&p.active, &p.kind);
         self.deformation
             .par_iter()
@@ -162,7 +189,7 @@ impl Simulation {
                 });
                 let stretch = if per_axis {
                     // H1′: the scalar reports the largest axis half-width
-                    let s3 = axis_half_widths(1.0, f, keep_volume, reduced);
+                    let s3 = axis_half_widths(1.0, f, rule);
                     s3[0].max(s3[1]).max(s3[2])
                 } else {
                     largest_eigenvalue_sym3(&c).max(0.0).sqrt()
@@ -207,8 +234,8 @@ mod tests {
         let h0 = 0.75e-4;
         let vol = |h: [f64; 3]| h[0] * h[1] * h[2] / (h0 * h0 * h0);
         let diag = [[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.5]];
-        let a = axis_half_widths(h0, &diag, true, false);
-        let b = axis_half_widths(h0, &diag, false, false);
+        let a = axis_half_widths(h0, &diag, rule(true, false));
+        let b = axis_half_widths(h0, &diag, rule(false, false));
         for k in 0..3 {
             assert!(
                 (a[k] - b[k]).abs() <= 1e-14 * h0,
@@ -218,12 +245,100 @@ mod tests {
             );
         }
         let shear = [[1.0, 3.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        assert!((vol(axis_half_widths(h0, &shear, true, false)) - 1.0).abs() < 1e-12);
-        assert!((vol(axis_half_widths(h0, &shear, false, false)) - 10f64.sqrt()).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &shear, rule(true, false))) - 1.0).abs() < 1e-12);
+        assert!(
+            (vol(axis_half_widths(h0, &shear, rule(false, false))) - 10f64.sqrt()).abs() < 1e-12
+        );
         // a stretch of 2 along the x–y diagonal: det F = 2, rows of length √2.5, √2.5, 1
         let diagonal = [[1.5, 0.5, 0.0], [0.5, 1.5, 0.0], [0.0, 0.0, 1.0]];
-        assert!((vol(axis_half_widths(h0, &diagonal, true, false)) - 2.0).abs() < 1e-12);
-        assert!((vol(axis_half_widths(h0, &diagonal, false, false)) - 2.5).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &diagonal, rule(true, false))) - 2.0).abs() < 1e-12);
+        assert!((vol(axis_half_widths(h0, &diagonal, rule(false, false))) - 2.5).abs() < 1e-12);
+    }
+
+    fn rule(keep_volume: bool, reduced: bool) -> BoxRule {
+        BoxRule {
+            keep_volume,
+            reduced,
+            max_stretch: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_lattice_sheared_by_whole_spacings_keeps_its_cubes() {
+        // H1‴: simple shear x += γz maps the cubic lattice onto itself for a whole γ, so the
+        // reduced basis is the unit one up to signs and order, and the boxes are the cubes
+        // h⁰ (reference: the lattice Z³ itself). A shear of ½ or less is already reduced:
+        // the rows of F stand, ℓ_x = √(1 + γ²). The reduction keeps |det F| (unimodular U)
+        // and changes nothing for a stretch along the axes or a rotation.
+        let h0 = 0.75e-4;
+        for gamma in [1.0, 2.0, -3.0, 7.0] {
+            let f = [[1.0, 0.0, gamma], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+            for keep in [false, true] {
+                let h = axis_half_widths(h0, &f, rule(keep, true));
+                for (a, ha) in h.iter().enumerate() {
+                    assert!((ha / h0 - 1.0).abs() < 1e-12, "γ {gamma}, axis {a}: {ha}");
+                }
+            }
+            // without the reduction the x row grows as √(1 + γ²)
+            let h = axis_half_widths(h0, &f, rule(false, false));
+            assert!((h[0] / h0 - (1.0 + gamma * gamma).sqrt()).abs() < 1e-12);
+        }
+        let f = [[1.0, 0.0, 0.4], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let (a, b) = (
+            axis_half_widths(h0, &f, rule(true, true)),
+            axis_half_widths(h0, &f, rule(true, false)),
+        );
+        assert_eq!(a, b);
+        // a shear of 2.3 reduces to one of 0.3; the determinant survives
+        let f = [[1.2, 0.1, 2.3 * 1.2], [0.0, 0.9, 0.0], [0.05, 0.0, 1.1]];
+        let r = reduced_lattice(&f);
+        assert!((det3(&r).abs() - det3(&f).abs()).abs() < 1e-12);
+        let col = |m: &Mat3, b: usize| (0..3).map(|a| m[a][b] * m[a][b]).sum::<f64>().sqrt();
+        let longest = (0..3).map(|b| col(&r, b)).fold(0.0, f64::max);
+        assert!(longest < 1.3, "longest reduced vector {longest}");
+        let diag = [[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.5]];
+        assert_eq!(
+            axis_half_widths(h0, &diag, rule(true, true)),
+            axis_half_widths(h0, &diag, rule(true, false))
+        );
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        let rot = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        assert_eq!(
+            axis_half_widths(h0, &rot, rule(true, true)),
+            axis_half_widths(h0, &rot, rule(true, false))
+        );
+    }
+
+    #[test]
+    fn the_bound_holds_each_axis_within_its_stretch_limits() {
+        // h_max_stretch = s: a stretch of 5 along x and 1/5 along z give s h⁰ and h⁰/s; a
+        // stretch of 2 along y is inside the bound and stays 2h⁰; s = 0 leaves all three
+        let h0 = 2e-5;
+        let f = [[5.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 0.2]];
+        let bounded = BoxRule {
+            keep_volume: true,
+            reduced: true,
+            max_stretch: 3.0,
+        };
+        let h = axis_half_widths(h0, &f, bounded);
+        let want = [3.0 * h0, 2.0 * h0, h0 / 3.0];
+        for a in 0..3 {
+            assert!(
+                (h[a] / want[a] - 1.0).abs() < 1e-12,
+                "axis {a}: {} vs {}",
+                h[a],
+                want[a]
+            );
+        }
+        let free = axis_half_widths(h0, &f, rule(true, true));
+        let want = [5.0 * h0, 2.0 * h0, 0.2 * h0];
+        for a in 0..3 {
+            assert!(
+                (free[a] / want[a] - 1.0).abs() < 1e-12,
+                "axis {a}: {}",
+                free[a]
+            );
+        }
     }
 
     #[test]
@@ -269,6 +384,7 @@ mod tests {
                     h_per_axis: false,
                     h_keeps_cell_volume: false,
                     h_reduced_lattice: false,
+                    h_max_stretch: 0.0,
                     h_tiebreak: 0.0,
                     ..Default::default()
                 },
