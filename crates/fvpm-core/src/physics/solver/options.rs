@@ -91,8 +91,10 @@ pub struct SolverOptions {
     /// With `h_per_axis`: no axis half-width leaves [h⁰/s, s h⁰] (0: no bound). F keeps the
     /// whole history of the flow, and past a stretch of a few the particles near i are no
     /// longer the affine image of its first neighbours: at ε_p ≈ 4 under the seed's tool
-    /// F gave an axis 5.7 h⁰ and the run blew up (`docs/validation.md`, session 18).
-    /// Default 3: the Taylor foot's largest lateral stretch is about 2.2.
+    /// F gave an axis 5.7 h⁰ and the run blew up (`docs/validation.md`, session 18); 3
+    /// let it finish and leaves the Taylor foot (a lateral stretch of about 2.2) alone. Off
+    /// by default: a homogeneous stretch is affine, and the tension test to a stretch of 10
+    /// needs its boxes to follow it.
     pub h_max_stretch: f64,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
@@ -165,7 +167,7 @@ impl Default for SolverOptions {
             h_per_axis: false,
             h_keeps_cell_volume: false,
             h_reduced_lattice: false,
-            h_max_stretch: 3.0,
+            h_max_stretch: 0.0,
             material_volume: true,
             contact_surface: ContactSurface::Material,
             balanced_contact: true,
