@@ -23,16 +23,16 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, rule: BoxRule) -> [f64; 3] {
         keep_volume,
         reduced,
         max_stretch,
+        ..
     } = rule;
-    let lattice;
-    let f = if reduced {
-        lattice = reduced_lattice(f);
-        &lattice
+    let lattice = if reduced { reduced_lattice(f) } else { *f };
+    let f = &lattice;
+    let rows: [f64; 3] = if reduced {
+        let m = lattice_metric(f, rule.blend);
+        std::array::from_fn(|a| m[a][a].sqrt())
     } else {
-        f
+        std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt())
     };
-    let rows: [f64; 3] =
-        std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt());
     let scale = if keep_volume {
         let det = det3(f);
         let prod = rows[0] * rows[1] * rows[2];
@@ -58,6 +58,10 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, rule: BoxRule) -> [f64; 3] {
     })
 }
 
+/// The band of H1‴'s size-reduction coefficient below ½ over which a pair of its reduced
+/// basis is blended with the equally short alternative ([`lattice_metric`]).
+pub(super) const LATTICE_BLEND: f64 = 0.1;
+
 /// How [`axis_half_widths`] reads F: H1″'s volume scaling, H1‴'s reduced lattice and the
 /// bound on the stretch of an axis (0: none).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +69,7 @@ pub(super) struct BoxRule {
     pub keep_volume: bool,
     pub reduced: bool,
     pub max_stretch: f64,
+    pub blend: f64,
 }
 
 impl BoxRule {
@@ -73,6 +78,7 @@ impl BoxRule {
             keep_volume: o.h_keeps_cell_volume,
             reduced: o.h_reduced_lattice,
             max_stretch: o.h_max_stretch,
+            blend: LATTICE_BLEND,
         }
     }
 }
@@ -105,6 +111,48 @@ pub(super) fn reduced_lattice(f: &Mat3) -> Mat3 {
         }
     }
     std::array::from_fn(|a| std::array::from_fn(|b| c[b][a]))
+}
+
+/// The metric of a reduced basis c (columns), M = Σ_j c_j c_jᵀ = C Cᵀ. Each pair whose size-reduction coefficient
+/// t = |c_j·c_i|/|c_i|² (c_i the shorter) lies within `blend` of ½, where the reduction is
+/// about to trade c_j for the equally long c_j ∓ c_i, has c_j's term blended towards that
+/// other vector (smoothstep weight, half and half at t = ½), so M is continuous across the
+/// switch. H1‴'s boxes read √M_aa of F's reduced lattice: the squared lengths of the rows
+/// of F U, blended.
+pub(super) fn lattice_metric(c: &Mat3, blend: f64) -> Mat3 {
+    let cols: [[f64; 3]; 3] = std::array::from_fn(|b| std::array::from_fn(|a| c[a][b]));
+    let dot = |p: &[f64; 3], q: &[f64; 3]| p[0] * q[0] + p[1] * q[1] + p[2] * q[2];
+    let mut m = [[0.0f64; 3]; 3];
+    let mut add = |w: f64, v: &[f64; 3]| {
+        for a in 0..3 {
+            for b in 0..3 {
+                m[a][b] += w * v[a] * v[b];
+            }
+        }
+    };
+    for (j, cj) in cols.iter().enumerate() {
+        let mut own = 1.0;
+        if blend > 0.0 {
+            for (i, ci) in cols.iter().enumerate() {
+                let (ni, nj) = (dot(ci, ci), dot(cj, cj));
+                // reduce the longer against the shorter, as the reduction does
+                if i == j || ni <= 0.0 || ni > nj || (ni == nj && i > j) {
+                    continue;
+                }
+                let mu = dot(cj, ci) / ni;
+                let s = ((mu.abs() - (0.5 - blend)) / blend).clamp(0.0, 1.0);
+                let w = 0.5 * s * s * (3.0 - 2.0 * s);
+                if w > 0.0 {
+                    let sg = mu.signum();
+                    let alt: [f64; 3] = std::array::from_fn(|a| cj[a] - sg * ci[a]);
+                    add(w, &alt);
+                    own -= w;
+                }
+            }
+        }
+        add(own.max(0.0), cj);
+    }
+    m
 }
 
 /// Largest eigenvalue of a symmetric 3×3 matrix, by the trigonometric solution of the
@@ -260,6 +308,7 @@ mod tests {
             keep_volume,
             reduced,
             max_stretch: 0.0,
+            blend: 0.0,
         }
     }
 
@@ -310,6 +359,38 @@ mod tests {
     }
 
     #[test]
+    fn the_lattice_boxes_are_continuous_where_the_reduced_basis_switches() {
+        // A shear γ of a lattice turned about y by 0.4 rad: the reduction swaps c₃ for
+        // c₃ − c₁ at γ = ½ (c₃·c₁/|c₁|² = γ, a rotation keeps the dots). Either side of
+        // that point the blended widths agree to the step in γ (reference: continuity);
+        // the bare reduced basis jumps there by more than 10⁻³ h⁰. Far from the switch
+        // (γ = 0.2) the blend leaves the widths of the reduced basis as they are.
+        let h0 = 1.0;
+        let (c, s) = (0.4f64.cos(), 0.4f64.sin());
+        let rot = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]];
+        let at = |gamma: f64| mat_mul(&rot, &[[1.0, 0.0, gamma], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        let widths = |gamma: f64, blend: f64| {
+            axis_half_widths(
+                h0,
+                &at(gamma),
+                BoxRule {
+                    keep_volume: true,
+                    reduced: true,
+                    max_stretch: 0.0,
+                    blend,
+                },
+            )
+        };
+        let gap = |blend: f64| {
+            let (a, b) = (widths(0.5 - 1e-9, blend), widths(0.5 + 1e-9, blend));
+            (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max)
+        };
+        assert!(gap(0.0) > 1e-3, "the bare basis should jump: {}", gap(0.0));
+        assert!(gap(LATTICE_BLEND) < 1e-7, "blended: {}", gap(LATTICE_BLEND));
+        assert_eq!(widths(0.2, LATTICE_BLEND), widths(0.2, 0.0));
+    }
+
+    #[test]
     fn the_bound_holds_each_axis_within_its_stretch_limits() {
         // h_max_stretch = s: a stretch of 5 along x and 1/5 along z give s h⁰ and h⁰/s; a
         // stretch of 2 along y is inside the bound and stays 2h⁰; s = 0 leaves all three
@@ -319,6 +400,7 @@ mod tests {
             keep_volume: true,
             reduced: true,
             max_stretch: 3.0,
+            blend: 0.0,
         };
         let h = axis_half_widths(h0, &f, bounded);
         let want = [3.0 * h0, 2.0 * h0, h0 / 3.0];
