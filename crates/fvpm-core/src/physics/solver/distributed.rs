@@ -380,6 +380,7 @@ impl Simulation {
         for (e, b) in self.beta.iter_mut().enumerate() {
             *b = geo.beta(nb, e);
         }
+        self.holes_unchecked = true;
     }
 
     /// Before the lagged sweep's carry-over at a rebuild (G2; the new list built and the

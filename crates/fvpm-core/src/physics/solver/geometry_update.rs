@@ -22,6 +22,7 @@ impl Simulation {
     }
 
     pub(super) fn update_geometry(&mut self, force_rebuild: bool) -> Result<(), SolverError> {
+        self.holes_unchecked = true;
         self.profile.enter(Phase::Ghosts);
         self.sync_ghosts();
         self.profile.switch(Phase::Neighbours);

@@ -164,6 +164,9 @@ pub struct Simulation {
     /// Geometry/neighbour rebuild counters (for reports).
     pub neighbour_builds: u64,
     had_neighbours: Vec<bool>,
+    /// β changed since the last check for holes (set by every geometry update and by a
+    /// restored state): the hole test in [`Self::check`] is needed only then.
+    holes_unchecked: bool,
     /// The first step after which the energy books were non-zero (the balance check waits
     /// `ENERGY_CHECK_AFTER` steps from there).
     energies_live_since: Option<u64>,
@@ -373,6 +376,7 @@ impl Simulation {
             consts,
             neighbour_builds: 0,
             had_neighbours: Vec::new(),
+            holes_unchecked: true,
             energies_live_since: None,
             ghosts: Ghosts::default(),
             on_plane: Vec::new(),

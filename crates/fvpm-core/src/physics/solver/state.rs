@@ -411,6 +411,7 @@ impl Simulation {
         self.ell = s.ell;
         self.x_build = s.x_build;
         self.had_neighbours = s.had_neighbours;
+        self.holes_unchecked = true;
         self.neighbour_builds = s.neighbour_builds;
         self.planes = s.planes;
         self.ghosts.src = s.ghost_src;
