@@ -338,11 +338,19 @@ fn damaged_checkpoints_are_errors() {
     assert!(checkpoint::read(&good).is_ok());
 }
 
-/// `text` without the Debug field `name: ...` (up to its matching bracket).
+/// `text` without the Debug field `name: ...` (up to its matching bracket, or a plain
+/// value such as a bool up to the next field).
 fn strip_field(text: &str, name: &str) -> String {
     let Some(start) = text.find(&format!("{name}: ")) else {
         return text.to_string();
     };
+    let value = &text[start + name.len() + 2..];
+    for plain in ["true, ", "false, "] {
+        if value.starts_with(plain) {
+            let end = start + name.len() + 2 + plain.len();
+            return format!("{}{}", &text[..start], &text[end..]);
+        }
+    }
     let bytes = text.as_bytes();
     let mut depth = 0usize;
     let mut end = start;
@@ -368,8 +376,9 @@ fn a_restored_simulation_equals_the_captured_one_field_by_field() {
     // writes floats exactly) as the one captured, except for scratch the solver rebuilds
     // before use (the boxes, recomputed at every geometry update, the neighbour list
     // before the last rebuild and the pair forces, both buffers, and the contact's moments, cell half-extents and near-contact springs,
-    // recomputed at every step before the forces and the next time step) and the
-    // wall-clock profile, which a resumed run starts afresh. A
+    // recomputed at every step before the forces and the next time step), the wall-clock
+    // profile, which a resumed run starts afresh, and the flag that the next check must
+    // look for holes, which a restored state raises (one more hole test, the same answer). A
     // field added to Simulation but not carried by solver::state fails here.
     for half in [false, true] {
         restored_equals_captured(half);
@@ -392,6 +401,7 @@ fn restored_equals_captured(half: bool) {
             "surface_offset",
             "near_contact",
             "profile",
+            "holes_unchecked",
         ] {
             t = strip_field(&t, f);
         }
