@@ -70,38 +70,74 @@ pub enum SolverError {
 /// of a run that starts at rest, or of a tool that touches late, are all lag).
 const ENERGY_CHECK_AFTER: u64 = 50;
 
+/// The quantities of [`SolverError::NonFinite`], in the order they are tested: the order a
+/// blow-up spreads (a bad velocity moves its own particle first, then poisons its
+/// neighbours' forces), so that the error names the source.
+const NON_FINITE_ORDER: [&str; 6] = [
+    "position",
+    "velocity",
+    "deviatoric stress",
+    "pressure",
+    "density",
+    "plastic strain",
+];
+
 impl Simulation {
-    /// Whether any active particle fails one of [`Self::check`]'s per-particle tests: a
-    /// non-finite state, a speed above its limit, a hole (only with `holes`: β can open
-    /// one only where it changed), a crossed plane. One pass over the particles; the
-    /// step's usual answer (nothing) then costs one gather instead of nine, and only a
-    /// failing step runs the tests one by one to name the first failure.
+    /// The first non-finite quantity of particle i, as an index into [`NON_FINITE_ORDER`].
+    fn non_finite_quantity(&self, i: usize) -> Option<usize> {
+        let p = &self.particles;
+        let bad = |v: &[f64]| v.iter().any(|c| !c.is_finite());
+        [
+            bad(&p.x[i]),
+            bad(&p.v[i]),
+            bad(&p.s[i]),
+            !p.pressure[i].is_finite(),
+            !p.rho[i].is_finite(),
+            !p.eps_p[i].is_finite(),
+        ]
+        .iter()
+        .position(|&b| b)
+    }
+
+    /// Particle i's speed and the limit it must stay below (`max_speed_factor` × c_p).
+    fn speed_and_limit(&self, i: usize) -> (f64, f64) {
+        let p = &self.particles;
+        let c = self.consts[p.material[i] as usize].cp;
+        (
+            dot(p.v[i], p.v[i]).sqrt(),
+            self.options.max_speed_factor * c,
+        )
+    }
+
+    /// Particle i had neighbours and its box now overlaps none (no non-zero β in its row).
+    fn is_hole(&self, i: usize) -> bool {
+        self.had_neighbours[i]
+            && !self
+                .nb
+                .row(i)
+                .any(|e| self.beta[e].iter().any(|&b| b != 0.0))
+    }
+
+    /// Particle i is more than 10⁻³ h_i on the wrong side of symmetry plane k.
+    fn crossed(&self, i: usize, k: usize) -> bool {
+        let p = &self.particles;
+        self.planes[k].distance(&p.x[i]) < -1e-3 * p.h[i]
+    }
+
+    /// Whether any active particle fails one of [`Self::check`]'s per-particle tests (the
+    /// hole test only with `holes`: β can open one only where it changed). One pass over
+    /// the particles; the step's usual answer (nothing) then costs one gather instead of
+    /// nine, and only a failing step runs the tests one by one to name the first failure.
     fn any_particle_fails(&self, holes: bool) -> bool {
         let p = &self.particles;
-        let factor = self.options.max_speed_factor;
         (0..p.len()).into_par_iter().any(|i| {
-            if !p.active[i] {
-                return false;
+            p.active[i] && {
+                let (speed, limit) = self.speed_and_limit(i);
+                self.non_finite_quantity(i).is_some()
+                    || speed > limit
+                    || (holes && self.is_hole(i))
+                    || (0..self.planes.len()).any(|k| self.crossed(i, k))
             }
-            let finite = p.x[i].iter().all(|c| c.is_finite())
-                && p.v[i].iter().all(|c| c.is_finite())
-                && p.s[i].iter().all(|c| c.is_finite())
-                && p.pressure[i].is_finite()
-                && p.rho[i].is_finite()
-                && p.eps_p[i].is_finite();
-            let c = self.consts[p.material[i] as usize].cp;
-            !finite
-                || dot(p.v[i], p.v[i]).sqrt() > factor * c
-                || (holes
-                    && self.had_neighbours[i]
-                    && !self
-                        .nb
-                        .row(i)
-                        .any(|e| self.beta[e].iter().any(|&b| b != 0.0)))
-                || self
-                    .planes
-                    .iter()
-                    .any(|pl| pl.distance(&p.x[i]) < -1e-3 * p.h[i])
         })
     }
 
@@ -114,67 +150,46 @@ impl Simulation {
         }
         let p = &self.particles;
         let factor = self.options.max_speed_factor;
-        // quantities in the order a blow-up spreads (a bad velocity moves its own particle
-        // first, then poisons its neighbours' forces), so the error names the source
-        type Probe<'a> = (&'static str, Box<dyn Fn(usize) -> bool + Sync + 'a>);
-        let probes: [Probe; 6] = [
-            (
-                "position",
-                Box::new(|i| p.x[i].iter().any(|c| !c.is_finite())),
-            ),
-            (
-                "velocity",
-                Box::new(|i| p.v[i].iter().any(|c| !c.is_finite())),
-            ),
-            (
-                "deviatoric stress",
-                Box::new(|i| p.s[i].iter().any(|c| !c.is_finite())),
-            ),
-            ("pressure", Box::new(|i| !p.pressure[i].is_finite())),
-            ("density", Box::new(|i| !p.rho[i].is_finite())),
-            ("plastic strain", Box::new(|i| !p.eps_p[i].is_finite())),
-        ];
-        for (quantity, bad) in &probes {
-            if let Some(i) = (0..p.len())
-                .into_par_iter()
-                .find_first(|&i| p.active[i] && bad(i))
-            {
-                return Err(SolverError::NonFinite {
-                    step,
-                    particle: i,
-                    id: p.id[i],
-                    quantity,
-                });
+        // the first particle with the first quantity that is bad anywhere
+        let mut first: Option<(usize, usize)> = None;
+        for (i, rank) in (0..p.len())
+            .filter(|&i| p.active[i])
+            .filter_map(|i| self.non_finite_quantity(i).map(|q| (i, q)))
+        {
+            if first.is_none_or(|(r, _)| rank < r) {
+                first = Some((rank, i));
             }
+        }
+        if let Some((rank, i)) = first {
+            return Err(SolverError::NonFinite {
+                step,
+                particle: i,
+                id: p.id[i],
+                quantity: NON_FINITE_ORDER[rank],
+            });
         }
         let fast = (0..p.len()).into_par_iter().find_first(|&i| {
             p.active[i] && {
-                let c = self.consts[p.material[i] as usize].cp;
-                dot(p.v[i], p.v[i]).sqrt() > factor * c
+                let (speed, limit) = self.speed_and_limit(i);
+                speed > limit
             }
         });
         if let Some(i) = fast {
-            let c = self.consts[p.material[i] as usize].cp;
+            let (speed, limit) = self.speed_and_limit(i);
             return Err(SolverError::TooFast {
                 step,
                 particle: i,
                 id: p.id[i],
-                speed: dot(p.v[i], p.v[i]).sqrt(),
-                limit: factor * c,
+                speed,
+                limit,
                 factor,
             });
         }
         // (on the rows each rank computed: a distributed run's owners, merged)
         let part = self.partition.as_ref();
-        let isolated = (0..p.len()).into_par_iter().find_first(|&i| {
-            p.active[i]
-                && part.is_none_or(|q| q.owns(i))
-                && self.had_neighbours[i]
-                && !self
-                    .nb
-                    .row(i)
-                    .any(|e| self.beta[e].iter().any(|&b| b != 0.0))
-        });
+        let isolated = (0..p.len())
+            .into_par_iter()
+            .find_first(|&i| p.active[i] && part.is_none_or(|q| q.owns(i)) && self.is_hole(i));
         if let Some(i) = self.first_over_ranks(isolated) {
             return Err(SolverError::Isolated {
                 step,
@@ -183,10 +198,10 @@ impl Simulation {
             });
         }
         self.holes_unchecked = false;
-        for (k, pl) in self.planes.iter().enumerate() {
+        for k in 0..self.planes.len() {
             let crossed = (0..p.len())
                 .into_par_iter()
-                .find_first(|&i| p.active[i] && pl.distance(&p.x[i]) < -1e-3 * p.h[i]);
+                .find_first(|&i| p.active[i] && self.crossed(i, k));
             if let Some(i) = crossed {
                 return Err(SolverError::CrossedPlane {
                     step,

@@ -28,8 +28,7 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, rule: BoxRule) -> [f64; 3] {
     let lattice = if reduced { reduced_lattice(f) } else { *f };
     let f = &lattice;
     let rows: [f64; 3] = if reduced {
-        let m = lattice_metric(f, rule.blend);
-        std::array::from_fn(|a| m[a][a].sqrt())
+        lattice_row_squares(f, rule.blend).map(f64::sqrt)
     } else {
         std::array::from_fn(|a| (f[a][0] * f[a][0] + f[a][1] * f[a][1] + f[a][2] * f[a][2]).sqrt())
     };
@@ -59,7 +58,7 @@ pub(super) fn axis_half_widths(h0: f64, f: &Mat3, rule: BoxRule) -> [f64; 3] {
 }
 
 /// The band of H1‴'s size-reduction coefficient below ½ over which a pair of its reduced
-/// basis is blended with the equally short alternative ([`lattice_metric`]).
+/// basis is blended with the equally short alternative ([`lattice_row_squares`]).
 pub(super) const LATTICE_BLEND: f64 = 0.1;
 
 /// How [`axis_half_widths`] reads F: H1″'s volume scaling, H1‴'s reduced lattice and the
@@ -113,21 +112,19 @@ pub(super) fn reduced_lattice(f: &Mat3) -> Mat3 {
     std::array::from_fn(|a| std::array::from_fn(|b| c[b][a]))
 }
 
-/// The metric of a reduced basis c (columns), M = Σ_j c_j c_jᵀ = C Cᵀ. Each pair whose size-reduction coefficient
-/// t = |c_j·c_i|/|c_i|² (c_i the shorter) lies within `blend` of ½, where the reduction is
-/// about to trade c_j for the equally long c_j ∓ c_i, has c_j's term blended towards that
-/// other vector (smoothstep weight, half and half at t = ½), so M is continuous across the
-/// switch. H1‴'s boxes read √M_aa of F's reduced lattice: the squared lengths of the rows
-/// of F U, blended.
-pub(super) fn lattice_metric(c: &Mat3, blend: f64) -> Mat3 {
+/// The squared row lengths of a reduced basis c (columns), ℓ_a² = Σ_j c_ja², the diagonal
+/// of C Cᵀ. Each pair whose size-reduction coefficient t = |c_j·c_i|/|c_i|² (c_i the
+/// shorter) lies within `blend` of ½, where the reduction is about to trade c_j for the
+/// equally long c_j ∓ c_i, has c_j's term blended towards that other vector (smoothstep
+/// weight, half and half at t = ½), so the lengths are continuous across the switch
+/// (H1‴'s blend, `docs/theory.md` §2).
+pub(super) fn lattice_row_squares(c: &Mat3, blend: f64) -> [f64; 3] {
     let cols: [[f64; 3]; 3] = std::array::from_fn(|b| std::array::from_fn(|a| c[a][b]));
     let dot = |p: &[f64; 3], q: &[f64; 3]| p[0] * q[0] + p[1] * q[1] + p[2] * q[2];
-    let mut m = [[0.0f64; 3]; 3];
+    let mut sq = [0.0f64; 3];
     let mut add = |w: f64, v: &[f64; 3]| {
         for a in 0..3 {
-            for b in 0..3 {
-                m[a][b] += w * v[a] * v[b];
-            }
+            sq[a] += w * v[a] * v[a];
         }
     };
     for (j, cj) in cols.iter().enumerate() {
@@ -152,7 +149,7 @@ pub(super) fn lattice_metric(c: &Mat3, blend: f64) -> Mat3 {
         }
         add(own.max(0.0), cj);
     }
-    m
+    sq
 }
 
 /// Largest eigenvalue of a symmetric 3×3 matrix, by the trigonometric solution of the
