@@ -137,6 +137,10 @@ impl Simulation {
         let surface = self.options.contact_surface;
         let offsets = &self.surface_offset;
         let (cell0, deformation) = (&self.cell_extent0, &self.deformation);
+        // the longest arm of C1″: the particle's box half-width as built, h⁰ (a fixed
+        // length, also where the boxes follow the stretch, H1–H1‴)
+        let h0 = &self.h0;
+        let arm_bound = |i: usize| if h0.is_empty() { p.h[i] } else { h0[i] };
         // the contact point's offset from the centre, given the unit normal n from the tool
         // through the centre
         let offset = |i: usize, n: [f64; 3]| match surface {
@@ -151,15 +155,21 @@ impl Simulation {
             }
             // C1″: the point of the carried cell S = F diag(d⁰) whose outward normal is −n,
             // o = −S Sᵀn/|Sᵀn|, and the support function |Sᵀn| = −n·o; an arm longer than
-            // the particle's box half-width is shortened to it (a cell stretched beyond the
-            // box would reach for the tool outside the particle's volume, and its C2
-            // moment grows with the arm: the seed case blew up at 0.36 mm of slide with
-            // α = 4 without this; with a zero arm instead, at 0.4 mm with α = 2)
+            // the particle's box half-width as built, h⁰, is shortened to it (a cell
+            // stretched beyond the box would reach for the tool outside the particle's
+            // volume, and its C2 moment grows with the arm: the seed case blew up at
+            // 0.36 mm of slide with α = 4 without this; with a zero arm instead, at 0.4 mm
+            // with α = 2). The bound is h⁰ and not the current h_i: where the boxes follow
+            // the stretch (H1–H1‴) h_i changes with the box rule while the cell stands
+            // still, and a clipped arm that moves with it puts work into the spring that
+            // C2 does not book (session 20: the H1‴ books closed to 2.4 % with the bound
+            // h_i and to 0.24 % with h⁰, `docs/theory.md` §3 C1″)
             ContactSurface::Material => {
                 let o = cell_support_point(&deformation[i], &cell0[i], n);
                 let len = dot(o, o).sqrt();
-                let o = if len > p.h[i] {
-                    let f = p.h[i] / len;
+                let bound = arm_bound(i);
+                let o = if len > bound {
+                    let f = bound / len;
                     [o[0] * f, o[1] * f, o[2] * f]
                 } else {
                     o
@@ -177,7 +187,7 @@ impl Simulation {
                         .map(|a| (0..3).map(|b| (f[a][b] * e[b]).powi(2)).sum::<f64>())
                         .sum::<f64>()
                         .sqrt()
-                        .min(p.h[i])
+                        .min(arm_bound(i))
                 })
                 .collect(),
             _ => p.h.clone(),
@@ -330,6 +340,76 @@ mod tests {
             assert!((dot(normal, n) / len + 1.0).abs() < 1e-12);
             let stn: [f64; 3] = std::array::from_fn(|b| (0..3).map(|a| s[a][b] * n[a]).sum());
             assert!((-dot(n, o) - dot(stn, stn).sqrt()).abs() < 1e-14);
+        }
+    }
+    /// C1″'s arm bound is the box half-width as built, h⁰: where the boxes follow the
+    /// stretch (H1–H1‴) the box rule moves h_i while the particle and its cell stand still,
+    /// and a bound that moved with it would change the penetration, and so the spring's
+    /// energy, by work that C2 does not book (session 20: the H1‴ books of the 0.6 mm loop
+    /// closed to 2.4 % with the bound h_i, to 0.24 % with h⁰). A top particle's cell is
+    /// stretched 3× along z, so its arm (1.5Δx) is cut to h⁰ = 0.75Δx; the sphere's surface
+    /// lies 0.7Δx above the centre, a penetration of 0.05Δx whatever h_i the boxes take.
+    #[test]
+    fn the_arm_bound_of_a_carried_cell_does_not_follow_the_box_rule() {
+        let dx = 1e-4;
+        let mut x = Vec::new();
+        for k in 0..3 {
+            for j in 0..3 {
+                for i in 0..3 {
+                    x.push([i as f64 * dx, j as f64 * dx, -(k as f64) * dx]);
+                }
+            }
+        }
+        let n = x.len();
+        let top = 4; // (1, 1, 0): the middle of the top face
+        let radius = dx;
+        let setup = Setup {
+            h: vec![0.75 * dx; n],
+            v: vec![[0.0; 3]; n],
+            material: vec![0; n],
+            kind: vec![Kind::Free; n],
+            materials: vec![Material::copper_seed()],
+            x: x.clone(),
+            tools: vec![Tool::Sphere(Sphere {
+                radius,
+                centre: [dx, dx, radius + 0.7 * dx],
+                velocity: [0.0; 3],
+                motion: Motion::Fixed,
+                stiffness: contact::DEFAULT_STIFFNESS,
+                damping: 0.1,
+                friction: 0.0,
+            })],
+            options: crate::physics::solver::SolverOptions {
+                h_follows_stretch: true,
+                h_per_axis: true,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut sim = Simulation::new(setup).unwrap();
+        sim.deformation[top] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 3.0]];
+        let mut pushes = Vec::new();
+        for scale in [1.0, 2.0, 3.0] {
+            sim.particles.h[top] = scale * 0.75 * dx;
+            sim.contact();
+            pushes.push(-sim.contact_force[top][2]);
+        }
+        assert!(pushes[0] > 0.0, "the tool must press on the top particle");
+        // the penalty k δ with δ = 0.05Δx, k = α ρ0 c_p² ℓ (C1), ℓ = (m/ρ0)^(1/3)
+        let c = &sim.consts[0];
+        let k = sim.near_contact[top].alpha
+            * c.rho0
+            * c.cp
+            * c.cp
+            * (sim.particles.mass[top] / c.rho0).cbrt();
+        let elastic = k * 0.05 * dx;
+        assert!(
+            (pushes[0] / elastic - 1.0).abs() < 0.15,
+            "push {:.4e} N against k δ = {elastic:.4e} N",
+            pushes[0]
+        );
+        for (s, f) in pushes.iter().enumerate().skip(1) {
+            assert_eq!(*f, pushes[0], "box scaled by {}: the push moved", s + 1);
         }
     }
 }
