@@ -516,16 +516,24 @@ half = true
 #[test]
 fn taylor_case_builds_the_taylor_bar_of_the_test() {
     // the same particles, velocities, masses and options as fvpm_core::taylor::TaylorBar
-    // with the coarse test's parameters (per_radius 3.2, h = Δx, material_volume); the
-    // case's wall is the mirror plane through layer 0, the bar's a roller layer
-    let run = run_of("taylor.toml", &[]);
-    let mut params = fvpm_core::taylor::TaylorParams {
-        per_radius: 3.2,
-        h_over_dx: 1.0,
+    // with the case's parameters (h = 0.75Δx, the solver's defaults); the case's wall is
+    // the mirror plane through layer 0, the bar's a roller layer. The bar picks its layer
+    // count near R0/Δx = 4 for the best cross-section area (42 layers where the case file
+    // has 41), so the case is given the bar's spacing, n layers of length nΔx from −Δx/2.
+    let params = fvpm_core::taylor::TaylorParams {
+        per_radius: 4.0,
+        h_over_dx: 0.75,
         ..Default::default()
     };
-    params.options.material_volume = true;
     let bar = fvpm_core::taylor::TaylorBar::new(&params).unwrap();
+    let layers = (params.length / bar.dx + 0.5).round();
+    let sets = [
+        format!("body[0].spacing={:e}", bar.dx),
+        format!("body[0].cylinder.length={:e}", layers * bar.dx),
+        format!("body[0].cylinder.base=[0,0,{:e}]", -0.5 * bar.dx),
+    ];
+    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let run = run_of("taylor.toml", &sets);
     let (a, b) = (&run.sim.particles, &bar.sim.particles);
     assert_eq!(a.len(), b.len());
     assert!((run.scene.bodies[0].spacing.unwrap() - bar.dx).abs() < 1e-15);

@@ -123,6 +123,9 @@ fn pull(per_side: usize, material: Material, max_stretch: f64) -> Outcome {
         options: SolverOptions {
             h_follows_stretch: true,
             h_per_axis: true,
+            // the stretch is affine, F describes the neighbours, and the boxes must follow
+            // it to 10 (the default bound of 3 on an axis would part them from the images)
+            h_max_stretch: 0.0,
             ..SolverOptions::default()
         },
         cell_volume: spec.cell_volume.clone(),

@@ -340,6 +340,13 @@ fn mirror_plane_half_bar_matches_the_full_bar() {
     half.h = half_x.iter().map(tie).collect();
     full.options.h_tiebreak = 0.0;
     half.options.h_tiebreak = 0.0;
+    // fixed boxes: with boxes that follow the stretch (the defaults) the two runs agree to
+    // 1.6e-12 v0 for 199 of the 200 steps, and then a face-order flip that round-off times
+    // differently in the two runs parts them by 1.3e-5 v0 (the flip this test's comment
+    // names, brought forward); the images with those boxes are checked by the half and full
+    // scratch models (tests/scratch.rs)
+    full.options.h_follows_stretch = false;
+    half.options.h_follows_stretch = false;
     let mut full = Simulation::new(full).unwrap();
     let mut half = Simulation::new(half).unwrap();
     // the same step in both (the full bar's), so that the two runs are comparable
@@ -611,10 +618,16 @@ fn impact_on_a_symmetry_plane_captures_instead_of_crossing() {
         // the test needs a capture. The exact sweep at every update (geometry_tolerance
         // 0) too: the one captured particle is a threshold event, and with the lagged
         // sweep (G2) the first layer stops just short of the capture distance in 40 µs
+        // and fixed boxes with session 16's thresholds and tie-break: with the defaults'
+        // boxes that follow the stretch no particle reaches the capture distance either
         options: fvpm_core::solver::SolverOptions {
             material_volume: false,
             cell_mass: false,
             geometry_tolerance: 0.0,
+            h_follows_stretch: false,
+            smooth_threshold_plastic: 1.0,
+            smooth_threshold_curvature: 0.0,
+            h_tiebreak: 1e-3,
             ..Default::default()
         },
         cell_volume: spec.cell_volume.clone(),

@@ -6,9 +6,11 @@
 //!
 //! The wall is a mirror plane held by a roller layer and the measures are defined in
 //! `fvpm_core::taylor`. The resolution ladder is `benches/examples/taylor.rs`. Two coarse
-//! runs (R0/Δx ≈ 3.2), both with the default closure (the masses of the cells, the force on
-//! the material volume, M1): the defaults with h = 0.75Δx (length and books pass, the
-//! radius misses) and h = Δx (everything within the tolerances).
+//! runs (R0/Δx ≈ 3.2), both with the masses of the cells and the force on the material
+//! volume (M1): the solver's defaults with h = 0.75Δx (boxes of the deformed lattice, H1‴
+//! with S5″: length, books and rest pass, the radius misses at this rung and passes from
+//! R0/Δx = 4, tests/taylor_mirror.rs), and fixed boxes with h = Δx and session 16's
+//! thresholds (everything within the tolerances at this rung).
 //! `docs/validation.md` has the numbers and the ladder.
 
 use std::sync::OnceLock;
@@ -20,18 +22,18 @@ use fvpm_core::taylor::{
 
 type Run = (TaylorBar, TaylorShape, Result<(), SolverError>);
 
-/// The coarse runs: (h/Δx, `material_volume`), each made once and shared by the tests
-/// that read it.
-const VARIANTS: [(f64, bool); 2] = [(0.75, true), (1.0, true)];
+/// The coarse runs: (h/Δx, fixed boxes), each made once and shared by the tests that read
+/// it.
+const VARIANTS: [(f64, bool); 2] = [(0.75, false), (1.0, true)];
 
 fn coarse(variant: usize) -> &'static Run {
     static RUNS: [OnceLock<Run>; 2] = [OnceLock::new(), OnceLock::new()];
-    let (h_over_dx, material_volume) = VARIANTS[variant];
-    RUNS[variant].get_or_init(|| coarse_run(h_over_dx, material_volume))
+    let (h_over_dx, fixed_boxes) = VARIANTS[variant];
+    RUNS[variant].get_or_init(|| coarse_run(h_over_dx, fixed_boxes))
 }
 
 /// Run the coarse bar to 80 µs and return it with its final shape and the run's result.
-fn coarse_run(h_over_dx: f64, material_volume: bool) -> Run {
+fn coarse_run(h_over_dx: f64, fixed_boxes: bool) -> Run {
     // R0/Δx ≈ 3.2 (33 layers, 1 056 particles): the coarsest lattice whose cross-section
     // area is within 1.2 % of πR0², fast enough for the dev profile.
     let mut params = TaylorParams {
@@ -39,7 +41,13 @@ fn coarse_run(h_over_dx: f64, material_volume: bool) -> Run {
         h_over_dx,
         ..Default::default()
     };
-    params.options.material_volume = material_volume;
+    if fixed_boxes {
+        // the closure this variant was made for (session 16's defaults)
+        params.options.h_follows_stretch = false;
+        params.options.smooth_threshold_plastic = 1.0;
+        params.options.smooth_threshold_curvature = 0.0;
+        params.options.h_tiebreak = 1e-3;
+    }
     let mut bar = TaylorBar::new(&params).unwrap();
     assert!(
         bar.area_error.abs() < 0.015,
@@ -60,7 +68,7 @@ fn coarse_run(h_over_dx: f64, material_volume: bool) -> Run {
     let result = bar.sim.run_until(END_TIME);
     let s = bar.shape();
     println!(
-        "Taylor bar (h/dx = {h_over_dx}, material_volume = {material_volume}), dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
+        "Taylor bar (h/dx = {h_over_dx}, fixed boxes = {fixed_boxes}), dx = {:.4} mm, {} particles, {} steps: R = {:.3} mm ({:+.2} %), L = {:.3} mm ({:+.2} %), energy balance {:.2e}, {} particles with a new free surface, free area x{:.2}, deleted {}",
         bar.dx * 1e3,
         bar.sim.particles.len(),
         bar.sim.step,
@@ -93,7 +101,6 @@ fn taylor_bar_coarse_length_and_books() {
 }
 
 #[test]
-#[ignore = "misses: with the default closure and h = 0.75 dx the bar keeps 3.0 % of its kinetic energy at 80 us (7.07 J of 236.1 J; 2 % asked)"]
 fn taylor_bar_coarse_comes_to_rest() {
     let (bar, _, result) = coarse(0);
     result.clone().unwrap();
@@ -107,7 +114,7 @@ fn taylor_bar_coarse_comes_to_rest() {
 }
 
 #[test]
-#[ignore = "misses: with the default closure (cells' masses, material volume, h = 0.75 dx) R = 7.513 mm, +5.8 % of 7.1 mm (5 % asked) in this run; the ladder (benches/examples/taylor.rs, its own settings) gives +10.6 % at R0/dx = 3.2, +9.6 % at 4, +15.0 % at 5; the fixed-size boxes open holes in the foot"]
+#[ignore = "misses at this rung: with the solver's defaults (boxes of the deformed lattice) and h = 0.75 dx, R = 6.550 mm, -7.75 % of 7.1 mm (5 % asked), session 18; the ladder on the mirror wall (cases/taylor_ladder.py) reads R -9.7 / -4.0 / +1.9 / +0.8 % at R0/dx = 3.2 / 4 / 5 / 6.37, and tests/taylor_mirror.rs checks R0/dx = 4"]
 fn taylor_bar_coarse_impact_face_radius() {
     let (_, s, result) = coarse(0);
     result.clone().unwrap();
@@ -117,8 +124,9 @@ fn taylor_bar_coarse_impact_face_radius() {
 
 #[test]
 fn taylor_bar_coarse_final_shape_with_material_volume_and_h_one() {
-    // h = Δx (boxes overlap up to a spacing of 2Δx, so the foot's lateral stretch of ≈ 2.2
-    // opens fewer holes: free area ×1.14 instead of ×1.30) and the force on m_i/ρ_i
+    // fixed boxes with h = Δx (boxes overlap up to a spacing of 2Δx, so the foot's lateral
+    // stretch of ≈ 2.2 opens fewer holes: free area ×1.14 instead of ×1.30) and the force
+    // on m_i/ρ_i
     // (SolverOptions::material_volume): the tolerances, and the books must close to
     // 1 % since the force and the books use one volume
     let (bar, s, result) = coarse(1);

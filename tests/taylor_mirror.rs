@@ -1,6 +1,6 @@
 //! Taylor impact with the wall as a mirror through the first layer (issue 12 item 4), two
-//! materials with the same solver defaults and the same discretisation (R0/Δx = 3.2,
-//! h = Δx), each file of `cases/validation/` run to its end time through the general-case
+//! materials with the same solver defaults and the same discretisation (R0/Δx = 4,
+//! h = 0.75Δx), each file of `cases/validation/` run to its end time through the general-case
 //! API and measured as `fvpm_core::taylor` defines it:
 //!
 //! * `taylor.toml`: the Wilkins–Guinan copper bar (linear hardening, rate-independent,
@@ -112,7 +112,6 @@ fn check(name: &str, s: &Shape, length: f64, radius: f64) {
 }
 
 #[test]
-#[ignore = "slow (the suite runs the same bar with a roller wall in tests/taylor.rs); measured L = 21.613 mm (+0.76 %), R = 7.174 mm (+1.04 %), books 5.0e-4"]
 fn copper_bar_on_a_mirror_wall_meets_the_fe_shape() {
     let s = run_case("taylor.toml", 3.2e-3);
     check("taylor.toml", &s, 21.45e-3, 7.1e-3);

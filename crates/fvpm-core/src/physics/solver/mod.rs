@@ -215,8 +215,9 @@ fn hash_unit(i: u64) -> f64 {
 impl Simulation {
     /// Validate a setup, compute the initial geometry and masses (m_i = ρ0 V_i with the
     /// exact partition volumes) and the first time step.
-    pub fn new(setup: Setup) -> Result<Self, SolverError> {
+    pub fn new(mut setup: Setup) -> Result<Self, SolverError> {
         setup.options.validate()?;
+        setup.options = setup.options.effective();
         let n = setup.x.len();
         crate::geometry::cloud::validate(&setup.x, &setup.h)
             .map_err(|e| SolverError::BadSetup(e.to_string()))?;

@@ -24,13 +24,14 @@ pub struct SolverOptions {
     /// jump explained by the gradients is dissipated (0: all of it).
     pub smooth_threshold: f64,
     /// κ_p: the κ of a pair of which either particle flows plastically (ε̇_p > 0), S5′
-    /// (`docs/theory.md` §2); the elastic pairs keep κ. The default κ_p = κ = 1 is the
-    /// single threshold; κ_p = 0 removes an odd-even shear mode of plastic flow
-    /// (`docs/validation.md`, "An odd-even shear mode").
+    /// (`docs/theory.md` §2); the elastic pairs keep κ. κ_p = κ = 1 is the single
+    /// threshold (the default before session 20); κ_p = 0 removes an odd-even shear mode of
+    /// plastic flow (`docs/validation.md`, "An odd-even shear mode"). Default 0, with κ_q = 1.
     pub smooth_threshold_plastic: f64,
     /// κ_q: a plastic pair's threshold also admits κ_q times the change of the gradients
     /// across the pair, |½(L_j − L_i)(x_j − x_i)| (S5″, `docs/theory.md` §2): a smooth
     /// field's residual is a small fraction of it, an odd-even mode's is not. 0: off.
+    /// Default 1 (with κ_p = 0: S5″).
     pub smooth_threshold_curvature: f64,
     /// Use the renormalised velocity gradient G M⁻¹ (exact for linear fields).
     pub corrected_gradient: bool,
@@ -51,7 +52,10 @@ pub struct SolverOptions {
     /// of the particle index): exactly coincident faces (every lattice) flip order
     /// discontinuously as soon as particles move ("chatter"), which pumps energy into the
     /// solution; a 1e-3 tie-break removes it (`docs/solver-study.md` §1a and "Notes moved
-    /// from the code"). 0 keeps h as given.
+    /// from the code"). Default 1e-2: boxes that follow the stretch move faces that the
+    /// tie-break keeps apart by more than 1e-3 in homogeneous flow, and each crossing makes
+    /// Γ jump (the loaded platen's force then rings by 1.7 %; `docs/validation.md`,
+    /// sessions 16–17). 0 keeps h as given.
     pub h_tiebreak: f64,
     /// Recompute V, Γ, B every k steps (1: every step). In between, the lagged geometry
     /// is used as it is: every identity still holds exactly for the lagged boxes, so
@@ -69,7 +73,9 @@ pub struct SolverOptions {
     /// the particle's deformation gradient since the start (Ḟ = L F, midpoint rule) and
     /// λ_max its largest principal stretch (H1 in `docs/theory.md` §2). Fixed-size boxes stop
     /// overlapping once the spacing in some direction exceeds 2h (a lateral stretch of 2 at
-    /// h = 0.75Δx): the Taylor bar's foot then opens holes. Off by default.
+    /// h = 0.75Δx): the Taylor bar's foot then opens holes. On by default (session 20);
+    /// `false` gives fixed boxes, and then `h_per_axis`, `h_keeps_cell_volume`,
+    /// `h_reduced_lattice` and `h_max_stretch` are inert.
     pub h_follows_stretch: bool,
     /// With `h_follows_stretch`: give each box its own half-width per axis,
     /// h_ia = h_i⁰·√((F_i F_iᵀ)_aa), the half-extent along axis a of the particle's material
@@ -78,23 +84,25 @@ pub struct SolverOptions {
     /// holds the Taylor foot back (`docs/solver-study.md`, "Notes moved from the code"); axis
     /// half-widths follow a uniaxial stretch of 10 exactly. The scalar `h_i` then reports the
     /// largest of the three (it sets the reach of the symmetry-plane images and the
-    /// contact's surface point). Off by default.
+    /// contact's surface point). On by default.
     pub h_per_axis: bool,
     /// With `h_per_axis`: scale the three half-widths by (det F/Π_a ℓ_a)^(1/3), so the box
-    /// keeps the cell's volume ratio under shear (H1″, `docs/theory.md` §2). Off by default.
+    /// keeps the cell's volume ratio under shear (H1″, `docs/theory.md` §2). On by default.
     pub h_keeps_cell_volume: bool,
     /// With `h_per_axis`: take the axis half-widths from the reduced basis of the deformed
     /// lattice, F U with U unimodular, instead of from F (H1‴, `docs/theory.md` §2). A
     /// lattice sheared by a whole number of spacings is the lattice it was, and its boxes
-    /// stay the cubes they were; F's rows grow without bound under shear. Off by default.
+    /// stay the cubes they were; F's rows grow without bound under shear. On by default.
     pub h_reduced_lattice: bool,
     /// With `h_per_axis`: no axis half-width leaves [h⁰/s, s h⁰] (0: no bound). F keeps the
     /// whole history of the flow, and past a stretch of a few the particles near i are no
     /// longer the affine image of its first neighbours: at ε_p ≈ 4 under the seed's tool
-    /// F gave an axis 5.7 h⁰ and the run blew up (`docs/validation.md`, session 18); 3
-    /// let it finish and leaves the Taylor foot (a lateral stretch of about 2.2) alone. Off
-    /// by default: a homogeneous stretch is affine, and the tension test to a stretch of 10
-    /// needs its boxes to follow it.
+    /// F gave an axis 5.7 h⁰ and the run blew up (`docs/validation.md`, session 18; again
+    /// at 1.8 mm of slide with C1″'s arm bound at h⁰, session 20); 3 lets it finish and
+    /// leaves the Taylor foot (a lateral stretch of about 2.2) alone. Default 3. A
+    /// homogeneous stretch beyond 3 (the tension of
+    /// `cases/validation/tension_homogeneous.toml`, to 10) is affine, F keeps describing
+    /// the neighbours, and it needs 0.
     pub h_max_stretch: f64,
     /// Let the force S1 act on the material volume W_i = m_i/ρ_i instead of the partition
     /// volume V_i: C_i = W_i M_i⁻ᵀ (S2′, `docs/theory.md` §2), with L_i unchanged. Then
@@ -151,8 +159,8 @@ impl Default for SolverOptions {
             alpha_s: 0.5,
             muscl: true,
             smooth_threshold: 1.0,
-            smooth_threshold_plastic: 1.0,
-            smooth_threshold_curvature: 0.0,
+            smooth_threshold_plastic: 0.0,
+            smooth_threshold_curvature: 1.0,
             corrected_gradient: true,
             max_correction: 4.0,
             skin_fraction: 0.3,
@@ -162,12 +170,12 @@ impl Default for SolverOptions {
             damage_deletion: true,
             geometry_interval: 1,
             geometry_tolerance: 0.0,
-            h_tiebreak: 1e-3,
-            h_follows_stretch: false,
-            h_per_axis: false,
-            h_keeps_cell_volume: false,
-            h_reduced_lattice: false,
-            h_max_stretch: 0.0,
+            h_tiebreak: 1e-2,
+            h_follows_stretch: true,
+            h_per_axis: true,
+            h_keeps_cell_volume: true,
+            h_reduced_lattice: true,
+            h_max_stretch: 3.0,
             material_volume: true,
             contact_surface: ContactSurface::Material,
             balanced_contact: true,
@@ -177,6 +185,20 @@ impl Default for SolverOptions {
 }
 
 impl SolverOptions {
+    /// The options as the solver applies them: `h_per_axis` only with `h_follows_stretch`,
+    /// `h_keeps_cell_volume`, `h_reduced_lattice` and `h_max_stretch` only with
+    /// `h_per_axis` (each refines the one before it), so that `h_follows_stretch = false`
+    /// alone gives fixed boxes.
+    pub fn effective(mut self) -> Self {
+        self.h_per_axis &= self.h_follows_stretch;
+        self.h_keeps_cell_volume &= self.h_per_axis;
+        self.h_reduced_lattice &= self.h_per_axis;
+        if !self.h_per_axis {
+            self.h_max_stretch = 0.0;
+        }
+        self
+    }
+
     /// Check the ranges; the error names the option.
     pub fn validate(&self) -> Result<(), SolverError> {
         let bad = |key: &'static str, value: f64, why: &'static str| {
@@ -242,15 +264,6 @@ impl SolverOptions {
         }
         if self.geometry_interval == 0 {
             return bad("geometry_interval", 0.0, "must be at least 1");
-        }
-        if self.h_per_axis && !self.h_follows_stretch {
-            return bad("h_per_axis", 1.0, "needs h_follows_stretch = true");
-        }
-        if self.h_keeps_cell_volume && !self.h_per_axis {
-            return bad("h_keeps_cell_volume", 1.0, "needs h_per_axis = true");
-        }
-        if self.h_reduced_lattice && !self.h_per_axis {
-            return bad("h_reduced_lattice", 1.0, "needs h_per_axis = true");
         }
         if !(self.h_max_stretch.is_finite()
             && (self.h_max_stretch == 0.0 || self.h_max_stretch >= 1.0))

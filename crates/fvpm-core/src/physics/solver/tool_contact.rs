@@ -258,7 +258,7 @@ mod tests {
     use crate::physics::contact::{Motion, Sphere, Tool};
     use crate::physics::material::Material;
     use crate::physics::solver::math::invert3;
-    use crate::physics::solver::{Kind, Setup};
+    use crate::physics::solver::{Kind, Setup, SolverOptions};
 
     /// C1″'s cells measured at t = 0 on a free lattice block are the lattice cells,
     /// half-extents Δx/2 along every axis, for every particle (interior, faces, edges,
@@ -308,9 +308,10 @@ mod tests {
                 .map(|&d| (d / (0.5 * dx) - 1.0).abs())
                 .fold(0.0, f64::max);
             // pairs that overlap by the tie-break's sliver only (h = Δx) keep a weight of
-            // up to 2ε = 2e-3
+            // up to 2ε (ε the default tie-break, 10⁻² since session 20: 2ε = 2e-2)
+            let bound = 2.0 * SolverOptions::default().h_tiebreak + 1e-3;
             assert!(
-                worst < 5e-3,
+                worst < bound,
                 "h = {k}Δx: a cell half-extent errs by {:.3e} of Δx/2",
                 worst
             );
@@ -379,7 +380,7 @@ mod tests {
                 damping: 0.1,
                 friction: 0.0,
             })],
-            options: crate::physics::solver::SolverOptions {
+            options: SolverOptions {
                 h_follows_stretch: true,
                 h_per_axis: true,
                 ..Default::default()
