@@ -622,12 +622,15 @@ def test_gil_is_released_while_stepping() -> None:
 
 
 def test_ctrl_c_interrupts_run() -> None:
-    sim = coarse()
+    # a small step, so that the run lasts far longer than the timer (~13 s uninterrupted;
+    # at the case's CFL it lasts ~1 s since the boxes follow the stretch, and the timer
+    # lost that race once in the suite)
+    sim = coarse(**{"solver.cfl": 0.05})
     timer = threading.Timer(0.3, _thread.interrupt_main)
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            sim.run()  # ~12 s if not interrupted
+            sim.run()
     finally:
         timer.cancel()
         timer.join()
