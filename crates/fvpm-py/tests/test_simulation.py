@@ -12,6 +12,7 @@ import csv
 import json
 import math
 import re
+import signal
 import threading
 import time
 import tomllib
@@ -622,10 +623,13 @@ def test_gil_is_released_while_stepping() -> None:
 
 
 def test_ctrl_c_interrupts_run() -> None:
-    # a small step, so that the run lasts far longer than the timer (~13 s uninterrupted;
-    # at the case's CFL it lasts ~1 s since the boxes follow the stretch, and the timer
-    # lost that race once in the suite)
+    # a small step, so that the run lasts far longer than the timer whatever the defaults
+    # (~13 s uninterrupted; at the case's CFL ~1 s since session 20's boxes)
     sim = coarse(**{"solver.cfl": 0.05})
+    # a shell that starts the suite in the background (`cmd &` without job control) hands
+    # Python SIGINT ignored, and then interrupt_main does nothing: Python's own handler is
+    # what Ctrl-C reaches in a terminal, so the test installs it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, _thread.interrupt_main)
     timer.start()
     try:
@@ -634,6 +638,7 @@ def test_ctrl_c_interrupts_run() -> None:
     finally:
         timer.cancel()
         timer.join()
+        signal.signal(signal.SIGINT, previous)
     steps, t = sim.steps, sim.time
     assert 0 < steps and t < sim.end_time
     assert not sim.finished
