@@ -260,6 +260,42 @@ mod tests {
     use crate::physics::solver::math::invert3;
     use crate::physics::solver::{Kind, Setup, SolverOptions};
 
+    /// A lattice block of nx × ny × nz particles at spacing dx, its top layer at z = 0.
+    fn top_lattice(nx: usize, ny: usize, nz: usize, dx: f64) -> Vec<[f64; 3]> {
+        let mut x = Vec::new();
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    x.push([i as f64 * dx, j as f64 * dx, -(k as f64) * dx]);
+                }
+            }
+        }
+        x
+    }
+
+    /// Free seed-copper particles at `x` with half-width h under a fixed sphere.
+    fn under_a_sphere(x: Vec<[f64; 3]>, h: f64, radius: f64, centre: [f64; 3]) -> Setup {
+        let n = x.len();
+        Setup {
+            h: vec![h; n],
+            v: vec![[0.0; 3]; n],
+            material: vec![0; n],
+            kind: vec![Kind::Free; n],
+            materials: vec![Material::copper_seed()],
+            x,
+            tools: vec![Tool::Sphere(Sphere {
+                radius,
+                centre,
+                velocity: [0.0; 3],
+                motion: Motion::Fixed,
+                stiffness: contact::DEFAULT_STIFFNESS,
+                damping: 0.1,
+                friction: 0.0,
+            })],
+            ..Default::default()
+        }
+    }
+
     /// C1″'s cells measured at t = 0 on a free lattice block are the lattice cells,
     /// half-extents Δx/2 along every axis, for every particle (interior, faces, edges,
     /// corners), whatever h/Δx up to 1. At h = Δx the boxes of the second shell (2Δx apart)
@@ -270,35 +306,9 @@ mod tests {
     #[test]
     fn the_carried_cells_of_a_lattice_are_its_cells_for_any_box_size() {
         let dx = 1e-4;
-        let (nx, ny, nz) = (5, 4, 4);
-        let mut x = Vec::new();
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    x.push([i as f64 * dx, j as f64 * dx, -(k as f64) * dx]);
-                }
-            }
-        }
-        let n = x.len();
+        let x = top_lattice(5, 4, 4, dx);
         for k in [0.6, 0.75, 0.9, 1.0] {
-            let setup = Setup {
-                h: vec![k * dx; n],
-                v: vec![[0.0; 3]; n],
-                material: vec![0; n],
-                kind: vec![Kind::Free; n],
-                materials: vec![Material::copper_seed()],
-                x: x.clone(),
-                tools: vec![Tool::Sphere(Sphere {
-                    radius: dx,
-                    centre: [0.0, 0.0, 10.0 * dx],
-                    velocity: [0.0; 3],
-                    motion: Motion::Fixed,
-                    stiffness: contact::DEFAULT_STIFFNESS,
-                    damping: 0.1,
-                    friction: 0.0,
-                })],
-                ..Default::default()
-            };
+            let setup = under_a_sphere(x.clone(), k * dx, dx, [0.0, 0.0, 10.0 * dx]);
             let sim = Simulation::new(setup).unwrap();
             assert!(sim.carries_cell());
             let worst = sim
@@ -353,39 +363,20 @@ mod tests {
     #[test]
     fn the_arm_bound_of_a_carried_cell_does_not_follow_the_box_rule() {
         let dx = 1e-4;
-        let mut x = Vec::new();
-        for k in 0..3 {
-            for j in 0..3 {
-                for i in 0..3 {
-                    x.push([i as f64 * dx, j as f64 * dx, -(k as f64) * dx]);
-                }
-            }
-        }
-        let n = x.len();
         let top = 4; // (1, 1, 0): the middle of the top face
         let radius = dx;
         let setup = Setup {
-            h: vec![0.75 * dx; n],
-            v: vec![[0.0; 3]; n],
-            material: vec![0; n],
-            kind: vec![Kind::Free; n],
-            materials: vec![Material::copper_seed()],
-            x: x.clone(),
-            tools: vec![Tool::Sphere(Sphere {
-                radius,
-                centre: [dx, dx, radius + 0.7 * dx],
-                velocity: [0.0; 3],
-                motion: Motion::Fixed,
-                stiffness: contact::DEFAULT_STIFFNESS,
-                damping: 0.1,
-                friction: 0.0,
-            })],
             options: SolverOptions {
                 h_follows_stretch: true,
                 h_per_axis: true,
                 ..Default::default()
             },
-            ..Default::default()
+            ..under_a_sphere(
+                top_lattice(3, 3, 3, dx),
+                0.75 * dx,
+                radius,
+                [dx, dx, radius + 0.7 * dx],
+            )
         };
         let mut sim = Simulation::new(setup).unwrap();
         sim.deformation[top] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 3.0]];
